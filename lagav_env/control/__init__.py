@@ -1,0 +1,1 @@
+"""The controller of the paper as pure functions, each citing its equation."""

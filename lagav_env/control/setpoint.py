@@ -1,0 +1,160 @@
+"""Set-point progression, eqs. (6), (7) and the deadlock escape (22).
+
+The set-point ``q^o`` moves toward the goal ``q*``. Eq. (6):
+
+* if moving ``q^o`` toward ``q*`` would raise ``V^o`` (``dV^o/dq^o . (q* - q^o) > 0``), its speed
+  is ``eps kappa / mubar * ||q'||^2 / ||dV^o/dq^o||`` along ``(q* - q^o) / ||q* - q^o||``;
+* otherwise ``q^o' = kappa^o (q* - q^o)``.
+
+The rate limit caps the growth of ``V^o`` by ``eps kappa ||q'||^2 / mubar``, which the damping
+pays for, so ``dV/dt <= 0`` in eq. (19) whatever the goal does.
+
+**Discrete form** (a deliberate deviation, DESIGN.md section 3). Eq. (6) switches branches on a
+surface that an explicit step overshoots, and its fast branch can push ``q^o`` across the cone
+of ``V^o`` at ``q = q^o``; both let a naive step raise ``V``. :func:`setpoint_step` moves
+``q^o`` along ``q* - q^o`` by the step of the active branch, but never further than the largest
+distance whose exact increase of ``V^o`` fits the step's budget ``eps kappa ||q'||^2 dt / mubar``.
+Since ``V^o`` is an arctan of a distance, that distance has a closed form. The fast branch uses
+the exact flow ``1 - exp(-kappa^o dt)`` of ``q^o' = kappa^o (q* - q^o)`` for a goal held over the step.
+
+**Deadlock escape** (eq. 22). Near the unwanted equilibria of Prop. 5.1 (``||q'|| <= delta``,
+``u^o != 0``, ``u^a != 0``, ``||u^o + u^a|| <= upsilon``), ``q^o' = kappa^o w`` where ``w`` has every
+entry equal to ``c_l`` except the l-th, ``-sum_{k != l} c_k`` (``c = q - q^o``), so ``w . c = 0``.
+Here ``l`` is the first index with ``c_l != 0`` (the paper allows any such ``l``): a fixed choice
+keeps the sense of rotation (in 2-D, ``w`` is ``c`` turned by +90 degrees), whereas picking the
+largest ``|c_l|`` flips the sense on the diagonals and stalls the escape there. The
+step is applied as an exact rotation of ``c`` in the plane of ``c`` and ``w``, by the angle
+``kappa^o ||w|| dt / ||c||``: ``||c||``, hence ``V^o``, is unchanged, as eq. (22) is in continuous time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from lagav_env.control.objective import objective_slope
+
+
+def setpoint_initial(q0: np.ndarray, goal0: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Eq. (7): ``q^o(0) = (a q(0) + b q*(0)) / (a + b)`` for ``a >= 0, b > 0``, per agent.
+
+    ``q0`` and ``goal0`` have shape ``(..., N, n)``; ``a`` and ``b`` broadcast against ``(..., N)``.
+    """
+    a = np.asarray(a, dtype=float)[..., None]
+    b = np.asarray(b, dtype=float)[..., None]
+    return (a * np.asarray(q0, float) + b * np.asarray(goal0, float)) / (a + b)
+
+
+@njit(cache=True)
+def budget_distance(c, e, alpha, beta, budget):
+    """Largest ``s >= 0`` with ``V^o(||c - s e||) - V^o(||c||) <= budget`` (``e`` a unit vector).
+
+    With ``k = beta pi / (2 alpha)``: ``V^o <= V^o(d0) + budget`` iff
+    ``atan(k d) <= atan(k d0) + budget pi / (2 alpha)``; if that reaches ``pi/2`` any ``s`` does.
+    Otherwise ``d <= d_a = tan(...) / k`` and ``||c - s e||^2 = d0^2 - 2 s c.e + s^2`` gives
+    ``s = c.e + sqrt((c.e)^2 + d_a^2 - d0^2)``.
+    """
+    d0_sq = 0.0
+    ce = 0.0
+    for k in range(c.shape[0]):
+        d0_sq += c[k] * c[k]
+        ce += c[k] * e[k]
+    kk = beta * math.pi / (2.0 * alpha)
+    phi = math.atan(kk * math.sqrt(d0_sq)) + budget * math.pi / (2.0 * alpha)
+    if phi >= 0.5 * math.pi:
+        return math.inf
+    d_a = math.tan(phi) / kk
+    disc = ce * ce + d_a * d_a - d0_sq
+    return ce + math.sqrt(max(disc, 0.0))
+
+
+@njit(cache=True)
+def setpoint_step(q, qo, goal, speed_sq, mubar, kappa, eps, kappa_o, alpha, beta, dt):
+    """Discrete eq. (6): move ``qo`` (in place) toward ``goal`` over one step ``dt``.
+
+    ``q`` is the vehicle position after the step and ``speed_sq`` the ``||q'||^2`` that pays for
+    the step. Returns the distance moved.
+    """
+    n = q.shape[0]
+    gap = 0.0
+    for k in range(n):
+        gap += (goal[k] - qo[k]) ** 2
+    gap = math.sqrt(gap)
+    if gap == 0.0:
+        return 0.0
+    e = np.empty(n)
+    c = np.empty(n)
+    raises = 0.0  # dV^o/dq^o . e, up to the positive factor slope / d
+    d_sq = 0.0
+    for k in range(n):
+        e[k] = (goal[k] - qo[k]) / gap
+        c[k] = q[k] - qo[k]
+        raises -= c[k] * e[k]
+        d_sq += c[k] * c[k]
+    budget = eps * kappa * speed_sq * dt / mubar
+    if raises > 0.0:
+        # rate-limited branch: speed eps kappa / mubar ||q'||^2 / ||dV^o/dq^o||
+        step = budget / objective_slope(math.sqrt(d_sq), alpha, beta)
+    else:
+        step = gap * -math.expm1(-kappa_o * dt)
+    step = min(step, gap, budget_distance(c, e, alpha, beta, budget))
+    for k in range(n):
+        qo[k] += step * e[k]
+    return step
+
+
+@njit(cache=True)
+def deadlock_direction(c, out):
+    """Eq. (22): ``out = w`` with ``w_k = c_l`` for ``k != l`` and ``w_l = -sum_{k != l} c_k``.
+
+    ``l`` is the first index with ``c_l != 0``; ``w . c = 0``. Returns ``||w||``.
+    """
+    n = c.shape[0]
+    lead = 0
+    while lead < n - 1 and c[lead] == 0.0:
+        lead += 1
+    rest = 0.0
+    for k in range(n):
+        if k != lead:
+            rest += c[k]
+    norm_sq = 0.0
+    for k in range(n):
+        out[k] = -rest if k == lead else c[lead]
+        norm_sq += out[k] * out[k]
+    return math.sqrt(norm_sq)
+
+
+@njit(cache=True)
+def near_deadlock(speed, uo_norm, ua_norm, uoa_norm, delta, upsilon):
+    """Trigger of eq. (22): ``||q'|| <= delta``, ``u^o != 0``, ``u^a != 0``, ``||u^o + u^a|| <= upsilon``."""
+    return speed <= delta and uo_norm > 0.0 and ua_norm > 0.0 and uoa_norm <= upsilon
+
+
+@njit(cache=True)
+def deadlock_rotate(q, qo, kappa_o, dt):
+    """Apply eq. (22) over ``dt`` as an exact rotation of ``c = q - qo`` (``qo`` updated in place).
+
+    ``q^o`` moves along ``w``, so ``c`` turns toward ``-w`` at angular rate ``kappa^o ||w|| / ||c||``.
+    Returns the angle turned.
+    """
+    n = q.shape[0]
+    c = np.empty(n)
+    d = 0.0
+    for k in range(n):
+        c[k] = q[k] - qo[k]
+        d += c[k] * c[k]
+    d = math.sqrt(d)
+    if d == 0.0:
+        return 0.0
+    w = np.empty(n)
+    w_norm = deadlock_direction(c, w)
+    if w_norm == 0.0:
+        return 0.0
+    angle = kappa_o * w_norm * dt / d
+    cos_a = math.cos(angle)
+    sin_a = math.sin(angle)
+    for k in range(n):
+        qo[k] = q[k] - (cos_a * c[k] - sin_a * d * w[k] / w_norm)
+    return angle

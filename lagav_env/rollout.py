@@ -1,0 +1,120 @@
+"""Recorded closed-loop runs of a scenario on the kernel of :mod:`lagav_env.sim`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from lagav_env.scenario import Scenario
+from lagav_env.sim import DEFAULT_DT, Diagnostics, advance, evaluate
+
+METHOD = "semi_implicit_euler"
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A recorded run. Arrays are sampled every ``record_every`` seconds, ``T`` samples.
+
+    ``q, v, qo, u`` have shape ``(T, N, n)`` (``u`` is the law (3) at the sample, after the actuator
+    limit); ``V`` (T,) is eq. (18). ``interval_min_distance`` (T - 1,) and ``interval_max_ratio``
+    (T - 1, N) are the smallest pair distance and the largest ``||u_i|| / mu_i`` over *every step*
+    between consecutive samples. ``diagnostics`` holds the whole-run extremes.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    qo: np.ndarray
+    u: np.ndarray
+    V: np.ndarray
+    goals: np.ndarray
+    interval_min_distance: np.ndarray
+    interval_max_ratio: np.ndarray
+    diagnostics: Diagnostics
+    dt: float
+    method: str = METHOD
+
+    def distance_to_goal(self, time: float) -> np.ndarray:
+        """``||q_i - q*_i||`` at the sample nearest ``time``, shape (N,)."""
+        k = int(np.argmin(np.abs(self.t - time)))
+        return np.linalg.norm(self.q[k] - self.goals[k], axis=-1)
+
+
+def _saturate(u: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(u, axis=-1)
+    scale = np.minimum(1.0, mu / np.maximum(norm, np.finfo(float).tiny))
+    return u * scale[:, None]
+
+
+def simulate(
+    scenario: Scenario,
+    duration: float,
+    dt: float = DEFAULT_DT,
+    record_every: float = 1.0,
+    progress: bool = False,
+) -> Trajectory:
+    """Integrate ``scenario`` for ``duration`` seconds with step ``dt``, recording every ``record_every``.
+
+    ``record_every`` is rounded to a whole number of steps. Raises ``FloatingPointError`` if the
+    state stops being finite.
+    """
+    for name, value in (("duration", duration), ("dt", dt), ("record_every", record_every)):
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite positive number of seconds, got {value!r}")
+    params = scenario.params
+    ag = params.kernel
+    steps_per_record = max(1, round(record_every / dt))
+    n_records = math.ceil(round(duration / dt) / steps_per_record)
+    state = scenario.initial_state()
+    diagnostics = Diagnostics(params.N)
+    T = n_records + 1
+    shape = (T, params.N, params.n)
+    rec = {k: np.empty(shape) for k in ("q", "v", "qo", "u", "goals")}
+    t = np.empty(T)
+    V = np.empty(T)
+    interval_min = np.empty(T - 1)
+    interval_ratio = np.empty((T - 1, params.N))
+
+    def record(k: int, time: float) -> None:
+        u, _, _, V[k], _ = evaluate(state.q, state.v, state.qo, ag, params.R, params.h)
+        rec["q"][k], rec["v"][k], rec["qo"][k] = state.q, state.v, state.qo
+        rec["u"][k] = _saturate(u, ag.mu)
+        rec["goals"][k] = scenario.goal(time)
+        t[k] = time
+
+    record(0, 0.0)
+    bar = _progress(n_records, progress)
+    time = 0.0
+    for k in range(n_records):
+        goal0 = scenario.goal(time)
+        span = steps_per_record * dt
+        goal_vel = (scenario.goal(time + span) - goal0) / span
+        interval = Diagnostics(params.N)
+        advance(
+            state.q, state.v, state.qo, goal0, goal_vel, time, dt, steps_per_record, ag,
+            params.R, params.h, params.deadlock_escape, interval.diag, interval.ratio_max,
+            interval.counts,
+        )
+        diagnostics.merge(interval)
+        time = (k + 1) * span
+        if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
+            raise FloatingPointError(f"the state stopped being finite before t = {time} s")
+        interval_min[k] = interval.min_pair_distance
+        interval_ratio[k] = interval.ratio_max
+        record(k + 1, time)
+        bar.update(1)
+    bar.close()
+    # the increase of V into the final state, which no later step evaluates
+    diagnostics.note_lyapunov(V[-1])
+    return Trajectory(
+        t=t, V=V, interval_min_distance=interval_min, interval_max_ratio=interval_ratio,
+        diagnostics=diagnostics, dt=dt, **rec,
+    )
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, disable=not enabled, unit="rec", desc="simulating", leave=False)
