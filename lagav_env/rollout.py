@@ -93,8 +93,20 @@ def simulate(
         goal_vel = (scenario.goal(time + span) - goal0) / span
         interval = Diagnostics(params.N)
         advance(
-            state.q, state.v, state.qo, goal0, goal_vel, time, dt, steps_per_record, ag,
-            params.R, params.h, params.deadlock_escape, interval.diag, interval.ratio_max,
+            state.q,
+            state.v,
+            state.qo,
+            goal0,
+            goal_vel,
+            time,
+            dt,
+            steps_per_record,
+            ag,
+            params.R,
+            params.h,
+            params.deadlock_escape,
+            interval.diag,
+            interval.ratio_max,
             interval.counts,
         )
         diagnostics.merge(interval)
@@ -109,8 +121,13 @@ def simulate(
     # the increase of V into the final state, which no later step evaluates
     diagnostics.note_lyapunov(V[-1])
     return Trajectory(
-        t=t, V=V, interval_min_distance=interval_min, interval_max_ratio=interval_ratio,
-        diagnostics=diagnostics, dt=dt, **rec,
+        t=t,
+        V=V,
+        interval_min_distance=interval_min,
+        interval_max_ratio=interval_ratio,
+        diagnostics=diagnostics,
+        dt=dt,
+        **rec,
     )
 
 

@@ -97,8 +97,17 @@ def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag,
                 for k in range(n):
                     g[k] = goal[i, k] + tau * goal_vel[i, k]
                 setpoint_step(
-                    q[i], qo[i], g, speed * speed, ag.mubar[i], ag.kappa[i],
-                    ag.eps_setpoint[i], ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt,
+                    q[i],
+                    qo[i],
+                    g,
+                    speed * speed,
+                    ag.mubar[i],
+                    ag.kappa[i],
+                    ag.eps_setpoint[i],
+                    ag.kappa_o[i],
+                    ag.alpha[i],
+                    ag.beta[i],
+                    dt,
                 )
         t = t0 + (step + 1) * dt
 
@@ -108,8 +117,21 @@ def advance_batch(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock,
     """:func:`advance` over a batch: every array gains a leading axis B (``ag`` is shared)."""
     for b in range(q.shape[0]):
         advance(
-            q[b], v[b], qo[b], goal[b], goal_vel[b], t0, dt, n_steps, ag, R, h, deadlock,
-            diag[b], ratio_max[b], counts[b],
+            q[b],
+            v[b],
+            qo[b],
+            goal[b],
+            goal_vel[b],
+            t0,
+            dt,
+            n_steps,
+            ag,
+            R,
+            h,
+            deadlock,
+            diag[b],
+            ratio_max[b],
+            counts[b],
         )
 
 
