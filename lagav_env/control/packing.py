@@ -11,9 +11,11 @@ Two counts are provided:
   reaching out to ``R + r/2``, so the count is **not a valid bound**: for ``R = 6, r = 4`` it gives
   6 while nine agents fit (see :func:`ring_counterexample`). It is kept only to reproduce the
   paper's Table I.
-* :func:`nbar_valid` -- ``ceil(m_n(r/2, R + r/2)) - 1``: every ball, the observer's included,
-  lies inside the ball of radius ``R + r/2`` around the observer. This is the count the package
-  uses wherever a guarantee depends on it (eq. (16), certificates, observation slots).
+* :func:`nbar_valid` -- ``floor(m_n(r/2, R + r/2)) - 1``: every ball, the observer's included,
+  lies inside the ball of radius ``R + r/2`` around the observer, and the number of balls is a
+  whole number no larger than ``m_n``, so ``floor`` (not eq. (15)'s ``ceil``) already bounds it:
+  12 for ``R = 6, r = 4``. This is the count the package uses wherever a guarantee depends on it
+  (eq. (16), certificates, observation slots).
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ import math
 
 import numpy as np
 
-# Relative tolerance for the ceiling of eqs. (15): pi / asin(1/2) evaluates to 5.999999999999999.
-_CEIL_RTOL = 1e-9
+# Relative tolerance within which a bound counts as the integer it rounds to: floating point puts
+# exact integers of eq. (12) just below (m_2(2, 6) = 6.999999999999999) or above them (r = 9/7,
+# R = 1.5 r gives 7.000000000000002), which would move a ceiling or a floor by one.
+_INT_RTOL = 1e-9
 
 
 def _check_radii(l: float, L: float) -> None:
@@ -75,12 +79,21 @@ def mn(l: float, L: float, n: int) -> float:
     return sigma(n) * (L / l) ** n
 
 
+def _near_integer(x: float) -> int | None:
+    nearest = round(x)
+    return int(nearest) if abs(x - nearest) <= _INT_RTOL * max(1.0, abs(x)) else None
+
+
 def _ceil(x: float) -> int:
     """Ceiling that treats values within a relative 1e-9 of an integer as that integer."""
-    nearest = round(x)
-    if abs(x - nearest) <= _CEIL_RTOL * max(1.0, abs(x)):
-        return int(nearest)
-    return math.ceil(x)
+    nearest = _near_integer(x)
+    return math.ceil(x) if nearest is None else nearest
+
+
+def _floor(x: float) -> int:
+    """Floor that treats values within a relative 1e-9 of an integer as that integer."""
+    nearest = _near_integer(x)
+    return math.floor(x) if nearest is None else nearest
 
 
 def _check_sensing(R: float, r: float) -> None:
@@ -93,21 +106,22 @@ def _check_sensing(R: float, r: float) -> None:
 def nbar_paper(R: float, r: float, n: int) -> int:
     """Eq. (15) as printed: ``ceil(m_n(r/2, R)) - 1``. NOT a valid bound (see module docstring).
 
-    Needs ``R >= r`` (Prop. 4.1's ``L >= 2 l``). Use only to reproduce Table I.
+    Needs ``R > r`` (the paper's ``r < R``). Use only to reproduce Table I.
     """
     _check_sensing(R, r)
     return _ceil(mn(r / 2, R, n)) - 1
 
 
 def nbar_valid(R: float, r: float, n: int) -> int:
-    """Valid neighbour bound ``ceil(m_n(r/2, R + r/2)) - 1``.
+    """Valid neighbour bound ``floor(m_n(r/2, R + r/2)) - 1``.
 
     With all pairwise distances above ``r``, the balls of radius ``r/2`` around the observer and
     around every agent within ``R`` of it are disjoint and lie in the ball of radius ``R + r/2``
-    around the observer; subtracting the observer leaves the neighbours.
+    around the observer. At most ``floor(m_n)`` such balls fit; subtracting the observer leaves the
+    neighbours.
     """
     _check_sensing(R, r)
-    return _ceil(mn(r / 2, R + r / 2, n)) - 1
+    return _floor(mn(r / 2, R + r / 2, n)) - 1
 
 
 def ring_counterexample(R: float, r: float, count: int) -> np.ndarray:
