@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lagav_env.scenario import Scenario
-from lagav_env.sim import DEFAULT_DT, Diagnostics, advance, evaluate
+from lagav_env.sim import DEFAULT_DT, Diagnostics, evaluate, run_steps
 
 METHOD = "semi_implicit_euler"
 
@@ -44,7 +44,7 @@ class Trajectory:
 
 def _saturate(u: np.ndarray, mu: np.ndarray) -> np.ndarray:
     norm = np.linalg.norm(u, axis=-1)
-    scale = np.minimum(1.0, mu / np.maximum(norm, np.finfo(float).tiny))
+    scale = np.divide(mu, norm, out=np.ones_like(norm), where=norm > mu)
     return u * scale[:, None]
 
 
@@ -91,35 +91,15 @@ def simulate(
         goal0 = scenario.goal(time)
         span = steps_per_record * dt
         goal_vel = (scenario.goal(time + span) - goal0) / span
-        interval = Diagnostics(params.N)
-        advance(
-            state.q,
-            state.v,
-            state.qo,
-            goal0,
-            goal_vel,
-            time,
-            dt,
-            steps_per_record,
-            ag,
-            params.R,
-            params.h,
-            params.deadlock_escape,
-            interval.diag,
-            interval.ratio_max,
-            interval.counts,
-        )
-        diagnostics.merge(interval)
+        run_steps(params, state, goal0, goal_vel, dt, steps_per_record, diagnostics)
+        interval_min[k], interval_ratio[k] = diagnostics.close_window()
         time = (k + 1) * span
         if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
             raise FloatingPointError(f"the state stopped being finite before t = {time} s")
-        interval_min[k] = interval.min_pair_distance
-        interval_ratio[k] = interval.ratio_max
         record(k + 1, time)
         bar.update(1)
     bar.close()
-    # the increase of V into the final state, which no later step evaluates
-    diagnostics.note_lyapunov(V[-1])
+    diagnostics.note_final(V[-1], time, dt)
     return Trajectory(
         t=t,
         V=V,

@@ -5,6 +5,12 @@ State per agent: position ``q``, velocity ``v = q'`` and set-point ``q^o``, arra
 
 1. evaluate the law (3) at the state (the control is state feedback, so it is evaluated at the
    integration stage itself), and ``V`` of eq. (18);
+   ``V^o`` is a cone at ``q = q^o`` (its gradient keeps norm ``beta`` up to the apex). Evaluated
+   explicitly, ``u^o`` keeps pulling an agent that crosses the apex within the step, and an agent
+   at its set-point orbits it at ~1 m/s in a 1 cm circle: both pump ``V`` up. The objective term
+   is therefore taken implicitly, as time-stepping schemes for non-smooth mechanics treat Coulomb
+   friction (:func:`implicit_objective`): its direction and size come from the end point of the
+   step, and when that end point is within the cone's reach the step lands on ``q^o``;
 2. apply the actuator limit ``||u_i|| <= mu_i`` (eq. 2) by scaling ``u_i`` into the ball;
    whenever it binds, that step is counted;
 3. advance eq. (1) by semi-implicit (symplectic) Euler:
@@ -28,8 +34,10 @@ import numpy as np
 from numba import njit
 
 from lagav_env.control.law import control_law
+from lagav_env.control.objective import objective_slope
 from lagav_env.control.setpoint import deadlock_rotate, near_deadlock, setpoint_step
-from lagav_env.vehicles import acceleration
+from lagav_env.params import SwarmParams
+from lagav_env.vehicles import acceleration, mass_times
 
 #: Default step (s); see README "Step-size study" for the convergence figures behind it.
 DEFAULT_DT = 0.01
@@ -44,13 +52,52 @@ def _norm(x):
 
 
 @njit(cache=True)
-def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag, ratio_max, counts):
+def implicit_objective(kind, vp, q, v, qo, i, u, uo, mubar, alpha, beta, dt, acc, z):
+    """Backward-Euler objective force of eq. (4) for agent ``i``; updates ``u``, ``uo`` (n,) in place.
+
+    Let ``z = q + dt (v + dt M^{-1}(u - u^o - C v)) - q^o`` be where the step would end, relative
+    to ``q^o``, without ``u^o``. If ``||M z|| <= dt^2 mubar beta`` (the radius of the
+    subdifferential of ``mubar V^o`` at its apex), ``u^o = -M z / dt^2`` and the step ends on
+    ``q^o``. Otherwise ``u^o = -mubar dV^o/dq`` evaluated at ``q^o + z``, which cannot carry the agent
+    across the apex. As ``dt -> 0`` both tend to eq. (4) at the state. ``acc``, ``z``: scratch (n,).
+    Returns whether the step lands.
+    """
+    n = q.shape[1]
+    for k in range(n):
+        z[k] = u[k] - uo[k]
+    acceleration(kind, vp, q, v, i, z, acc)
+    for k in range(n):
+        z[k] = q[i, k] + dt * (v[i, k] + dt * acc[k]) - qo[i, k]
+    mass_times(kind, vp, q, i, z, acc)
+    lands = _norm(acc) <= dt * dt * mubar * beta
+    if lands:
+        for k in range(n):
+            acc[k] = -acc[k] / (dt * dt)
+    else:
+        d = _norm(z)
+        scale = -mubar * objective_slope(d, alpha, beta) / d
+        for k in range(n):
+            acc[k] = scale * z[k]
+    for k in range(n):
+        u[k] += acc[k] - uo[k]
+        uo[k] = acc[k]
+    return lands
+
+
+# Slots of the run-level accumulator ``diag`` that :func:`advance` carries across calls.
+MIN_DIST, MIN_DIST_T, V_LAST, MAX_DV, MAX_DV_T = range(5)
+
+
+@njit(cache=True)
+def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag, counts, window):
     """Advance one swarm ``n_steps`` steps in place (see module docstring).
 
-    ``goal`` is the goal at ``t0`` and moves at ``goal_vel`` over the call. ``diag`` (float, 5) holds
-    ``[min pair distance, its time, V at the current state (NaN if unknown), largest increase of V,
-    V at the start of the call]`` and is updated; ``ratio_max`` (N,) keeps the largest
-    ``||u_i|| / mu_i``; ``counts`` (N, 2) adds the saturated steps and the deadlock-escape steps.
+    ``goal`` is the goal at ``t0`` and moves at ``goal_vel`` over the call. Accumulators, updated
+    in place: ``diag`` (5,) for the whole run, slots ``MIN_DIST, MIN_DIST_T`` (smallest pair
+    distance and its time), ``V_LAST`` (V at the start of the last step, NaN before the first),
+    ``MAX_DV, MAX_DV_T`` (largest one-step increase of V and the time it started); ``counts`` (N, 2)
+    adds saturated steps and deadlock-escape steps; ``window`` (N + 1,) receives this call's
+    smallest pair distance and each agent's largest ``||u_i|| / mu_i`` (the caller resets it).
     """
     N, n = q.shape
     uo = np.empty((N, n))
@@ -58,62 +105,67 @@ def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag,
     u = np.empty((N, n))
     acc = np.empty(n)
     g = np.empty(n)
-    uoa = np.empty(n)
+    ui = np.empty(n)
+    uoi = np.empty(n)
+    scratch = np.empty((2, n))
     t = t0
     for step in range(n_steps):
         V, d_min = control_law(q, v, qo, ag, R, h, uo, ua, u)
-        if step == 0:
-            diag[4] = V
-        if not math.isnan(diag[2]) and V - diag[2] > diag[3]:
-            diag[3] = V - diag[2]
-        diag[2] = V
-        if d_min < diag[0]:
-            diag[0] = d_min
-            diag[1] = t
+        if V - diag[V_LAST] > diag[MAX_DV]:  # False while V_LAST is NaN
+            diag[MAX_DV] = V - diag[V_LAST]
+            diag[MAX_DV_T] = t - dt
+        diag[V_LAST] = V
+        if d_min < diag[MIN_DIST]:
+            diag[MIN_DIST] = d_min
+            diag[MIN_DIST_T] = t
+        if d_min < window[0]:
+            window[0] = d_min
         tau = t + dt - t0
         for i in range(N):
-            speed = _norm(v[i])
-            u_norm = _norm(u[i])
-            ratio = u_norm / ag.mu[i]
-            if ratio > ratio_max[i]:
-                ratio_max[i] = ratio
+            speed_sq = 0.0
+            uo_sq = 0.0
+            ua_sq = 0.0
+            uoa_sq = 0.0
+            for k in range(n):
+                speed_sq += v[i, k] ** 2
+                uo_sq += uo[i, k] ** 2
+                ua_sq += ua[i, k] ** 2
+                uoa_sq += (uo[i, k] + ua[i, k]) ** 2
+                ui[k] = u[i, k]
+                uoi[k] = uo[i, k]
+            escape = deadlock and near_deadlock(
+                math.sqrt(speed_sq), math.sqrt(uo_sq), math.sqrt(ua_sq), math.sqrt(uoa_sq),
+                ag.delta[i], ag.upsilon[i],
+            )  # fmt: skip
+            implicit_objective(
+                ag.kind[i], ag.vp, q, v, qo, i, ui, uoi, ag.mubar[i], ag.alpha[i], ag.beta[i], dt, acc, g
+            )
+            ratio = _norm(ui) / ag.mu[i]
+            if ratio > window[1 + i]:
+                window[1 + i] = ratio
             if ratio > 1.0:
                 for k in range(n):
-                    u[i, k] /= ratio
+                    ui[k] /= ratio
                 counts[i, 0] += 1
-            for k in range(n):
-                uoa[k] = uo[i, k] + ua[i, k]
-            escape = deadlock and near_deadlock(
-                speed, _norm(uo[i]), _norm(ua[i]), _norm(uoa), ag.delta[i], ag.upsilon[i]
-            )
-            acceleration(ag.kind[i], ag.vp[i], q[i], v[i], u[i], acc)
+            acceleration(ag.kind[i], ag.vp, q, v, i, ui, acc)
             for k in range(n):
                 v[i, k] += dt * acc[k]
                 q[i, k] += dt * v[i, k]
             if escape:
-                deadlock_rotate(q[i], qo[i], ag.kappa_o[i], dt)
-                counts[i, 1] += 1
+                if deadlock_rotate(q, qo, i, ag.kappa_o[i], dt, scratch) > 0.0:
+                    counts[i, 1] += 1
             else:
                 for k in range(n):
                     g[k] = goal[i, k] + tau * goal_vel[i, k]
                 setpoint_step(
-                    q[i],
-                    qo[i],
-                    g,
-                    speed * speed,
-                    ag.mubar[i],
-                    ag.kappa[i],
-                    ag.eps_setpoint[i],
-                    ag.kappa_o[i],
-                    ag.alpha[i],
-                    ag.beta[i],
-                    dt,
-                )
+                    q, qo, i, g, speed_sq, ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], ag.kappa_o[i],
+                    ag.alpha[i], ag.beta[i], dt,
+                )  # fmt: skip
         t = t0 + (step + 1) * dt
 
 
 @njit(cache=True)
-def advance_batch(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag, ratio_max, counts):
+def advance_batch(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag, counts, window):
     """:func:`advance` over a batch: every array gains a leading axis B (``ag`` is shared)."""
     for b in range(q.shape[0]):
         advance(
@@ -130,8 +182,8 @@ def advance_batch(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock,
             h,
             deadlock,
             diag[b],
-            ratio_max[b],
             counts[b],
+            window[b],
         )
 
 
@@ -144,12 +196,6 @@ def evaluate(q, v, qo, ag, R, h):
     u = np.empty((N, n))
     V, d_min = control_law(q, v, qo, ag, R, h, uo, ua, u)
     return u, uo, ua, V, d_min
-
-
-def new_diagnostics(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fresh ``(diag, ratio_max, counts)`` accumulators for :func:`advance`."""
-    diag = np.array([np.inf, 0.0, np.nan, 0.0, np.nan])
-    return diag, np.zeros(N), np.zeros((N, 2), dtype=np.int64)
 
 
 @dataclass
@@ -167,42 +213,53 @@ class SwarmState:
 
 @dataclass
 class Diagnostics:
-    """What :func:`advance` accumulates over every step of a run."""
+    """Run-level extremes that :func:`advance` accumulates over every step, for one swarm."""
 
     N: int
     diag: np.ndarray = field(init=False)
-    ratio_max: np.ndarray = field(init=False)
     counts: np.ndarray = field(init=False)
+    ratio_max: np.ndarray = field(init=False)
+    window: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        self.diag, self.ratio_max, self.counts = new_diagnostics(self.N)
+        self.diag = np.array([np.inf, 0.0, np.nan, 0.0, 0.0])
+        self.counts = np.zeros((self.N, 2), dtype=np.int64)
+        self.ratio_max = np.zeros(self.N)
+        self.window = np.empty(self.N + 1)
+        self.reset_window()
 
-    def merge(self, later: Diagnostics) -> None:
-        """Fold in the diagnostics of the run's next stretch (``later`` started where this ended)."""
-        if later.diag[0] < self.diag[0]:
-            self.diag[:2] = later.diag[:2]
-        self.note_lyapunov(later.diag[4])
-        self.diag[3] = max(self.diag[3], later.diag[3])
-        self.diag[2] = later.diag[2]
-        np.maximum(self.ratio_max, later.ratio_max, out=self.ratio_max)
-        self.counts += later.counts
+    def reset_window(self) -> None:
+        self.window[0] = np.inf
+        self.window[1:] = 0.0
 
-    def note_lyapunov(self, V_next: float) -> None:
-        """Account the increase of V from the last evaluated step start to ``V_next``."""
-        if not np.isnan(self.diag[2]):
-            self.diag[3] = max(self.diag[3], V_next - self.diag[2])
+    def close_window(self) -> tuple[float, np.ndarray]:
+        """Fold the last call's window into the run and return ``(min distance, max ratios)``."""
+        d, ratios = float(self.window[0]), self.window[1:].copy()
+        np.maximum(self.ratio_max, ratios, out=self.ratio_max)
+        self.reset_window()
+        return d, ratios
+
+    def note_final(self, V_final: float, t_final: float, dt: float) -> None:
+        """Account the last step's increase of V, into the state no later step evaluates."""
+        if V_final - self.diag[V_LAST] > self.diag[MAX_DV]:
+            self.diag[MAX_DV] = V_final - self.diag[V_LAST]
+            self.diag[MAX_DV_T] = t_final - dt
 
     @property
     def min_pair_distance(self) -> float:
-        return float(self.diag[0])
+        return float(self.diag[MIN_DIST])
 
     @property
     def min_pair_distance_time(self) -> float:
-        return float(self.diag[1])
+        return float(self.diag[MIN_DIST_T])
 
     @property
     def max_lyapunov_increase(self) -> float:
-        return float(self.diag[3])
+        return float(self.diag[MAX_DV])
+
+    @property
+    def max_lyapunov_increase_time(self) -> float:
+        return float(self.diag[MAX_DV_T])
 
     @property
     def saturated_steps(self) -> np.ndarray:
@@ -211,3 +268,21 @@ class Diagnostics:
     @property
     def deadlock_steps(self) -> np.ndarray:
         return self.counts[:, 1].copy()
+
+
+def run_steps(
+    params: SwarmParams,
+    state: SwarmState,
+    goal: np.ndarray,
+    goal_vel: np.ndarray,
+    dt: float,
+    n_steps: int,
+    diagnostics: Diagnostics,
+) -> None:
+    """Advance ``state`` (in place, ``state.t`` too) by ``n_steps`` kernel steps of ``dt``."""
+    advance(
+        state.q, state.v, state.qo, goal, goal_vel, state.t, dt, n_steps, params.kernel,
+        params.R, params.h, params.deadlock_escape, diagnostics.diag, diagnostics.counts,
+        diagnostics.window,
+    )  # fmt: skip
+    state.t += n_steps * dt

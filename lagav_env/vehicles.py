@@ -38,87 +38,88 @@ N_VEHICLE_PARAMS = 3  # length of the per-agent parameter vector the kernel rece
 
 
 @njit(cache=True)
-def _terrain_slope(q, vp, g, H_diag):
-    """Fill ``g = grad f`` and the diagonal of ``H = hess f`` for ``f = A sum_k cos(w q_k)``."""
-    A, w = vp[1], vp[2]
-    for k in range(q.shape[0]):
-        g[k] = -A * w * math.sin(w * q[k])
-        H_diag[k] = -A * w * w * math.cos(w * q[k])
+def _slope(vp, i, x):
+    """``g_k = df/dq_k`` of ``f = A sum_k cos(w q_k)`` at ``q_k = x``, agent ``i``."""
+    return -vp[i, 1] * vp[i, 2] * math.sin(vp[i, 2] * x)
 
 
 @njit(cache=True)
-def kinetic_energy(kind, vp, q, v):
-    """``1/2 q'^T M(q) q'`` for one agent."""
-    m = vp[0]
+def _curvature(vp, i, x):
+    """``H_kk = d^2 f / dq_k^2`` at ``q_k = x`` (the Hessian of ``f`` is diagonal)."""
+    return -vp[i, 1] * vp[i, 2] * vp[i, 2] * math.cos(vp[i, 2] * x)
+
+
+@njit(cache=True)
+def kinetic_energy(kind, vp, q, v, i):
+    """``1/2 q_i'^T M(q_i) q_i'`` of agent ``i`` (rows of ``q``, ``v``; ``vp`` holds one row per agent)."""
     vv = 0.0
-    for k in range(v.shape[0]):
-        vv += v[k] * v[k]
-    if kind == DOUBLE_INTEGRATOR:
-        return 0.5 * m * vv
-    n = q.shape[0]
-    g = np.empty(n)
-    H = np.empty(n)
-    _terrain_slope(q, vp, g, H)
     gv = 0.0
-    for k in range(n):
-        gv += g[k] * v[k]
-    return 0.5 * m * (vv + gv * gv)
+    for k in range(q.shape[1]):
+        vv += v[i, k] * v[i, k]
+        if kind == TERRAIN:
+            gv += _slope(vp, i, q[i, k]) * v[i, k]
+    return 0.5 * vp[i, 0] * (vv + gv * gv)
 
 
 @njit(cache=True)
-def mass_matrix(kind, vp, q):
-    """Inertia matrix ``M(q)`` of one agent, shape ``(n, n)``."""
-    n = q.shape[0]
-    M = np.eye(n) * vp[0]
+def mass_matrix(kind, vp, q, i):
+    """Inertia matrix ``M(q_i)``, shape ``(n, n)``: ``m I``, plus ``m g g^T`` on terrain."""
+    n = q.shape[1]
+    M = np.eye(n) * vp[i, 0]
     if kind == TERRAIN:
-        g = np.empty(n)
-        H = np.empty(n)
-        _terrain_slope(q, vp, g, H)
-        for i in range(n):
-            for j in range(n):
-                M[i, j] += vp[0] * g[i] * g[j]
+        for a in range(n):
+            for b in range(n):
+                M[a, b] += vp[i, 0] * _slope(vp, i, q[i, a]) * _slope(vp, i, q[i, b])
     return M
 
 
 @njit(cache=True)
-def coriolis_matrix(kind, vp, q, v):
-    """Coriolis/centrifugal matrix ``C(q, q')`` of one agent, from the Christoffel symbols of ``M``."""
-    n = q.shape[0]
+def coriolis_matrix(kind, vp, q, v, i):
+    """``C(q_i, q_i')`` from the Christoffel symbols of ``M``: ``m g (H q')^T`` on terrain."""
+    n = q.shape[1]
     C = np.zeros((n, n))
     if kind == TERRAIN:
-        g = np.empty(n)
-        H = np.empty(n)
-        _terrain_slope(q, vp, g, H)
-        for i in range(n):
-            for j in range(n):
-                C[i, j] = vp[0] * g[i] * H[j] * v[j]
+        for a in range(n):
+            for b in range(n):
+                C[a, b] = vp[i, 0] * _slope(vp, i, q[i, a]) * _curvature(vp, i, q[i, b]) * v[i, b]
     return C
 
 
 @njit(cache=True)
-def acceleration(kind, vp, q, v, u, out):
-    """Forward dynamics of eq. (1): ``out = M(q)^{-1} (u - C(q, q') q')``."""
-    m = vp[0]
-    n = q.shape[0]
+def mass_times(kind, vp, q, i, x, out):
+    """``out = M(q_i) x`` (``x``, ``out`` of length n)."""
+    n = q.shape[1]
+    gx = 0.0
+    if kind == TERRAIN:
+        for k in range(n):
+            gx += _slope(vp, i, q[i, k]) * x[k]
+    for k in range(n):
+        out[k] = vp[i, 0] * x[k]
+        if kind == TERRAIN:
+            out[k] += vp[i, 0] * _slope(vp, i, q[i, k]) * gx
+
+
+@njit(cache=True)
+def acceleration(kind, vp, q, v, i, u, out):
+    """Forward dynamics of eq. (1) for agent ``i``: ``out = M^{-1} (u - C q_i') q_i'`` (``u`` of length n)."""
+    m = vp[i, 0]
+    n = q.shape[1]
     if kind == DOUBLE_INTEGRATOR:
         for k in range(n):
             out[k] = u[k] / m
         return
-    g = np.empty(n)
-    H = np.empty(n)
-    _terrain_slope(q, vp, g, H)
+    # w = u - C q' = u - m g (q'^T H q'); M^{-1} w = (w - g (g.w) / (1 + |g|^2)) / m (Sherman-Morrison)
     vHv = 0.0
     gg = 0.0
     for k in range(n):
-        vHv += H[k] * v[k] * v[k]
-        gg += g[k] * g[k]
-    # w = u - C q' = u - m g (q'^T H q'); M^{-1} w = (w - g (g.w) / (1 + |g|^2)) / m (Sherman-Morrison)
+        vHv += _curvature(vp, i, q[i, k]) * v[i, k] * v[i, k]
+        gg += _slope(vp, i, q[i, k]) ** 2
     gw = 0.0
     for k in range(n):
-        out[k] = u[k] - m * g[k] * vHv
-        gw += g[k] * out[k]
+        out[k] = u[k] - m * _slope(vp, i, q[i, k]) * vHv
+        gw += _slope(vp, i, q[i, k]) * out[k]
     for k in range(n):
-        out[k] = (out[k] - g[k] * gw / (1.0 + gg)) / m
+        out[k] = (out[k] - _slope(vp, i, q[i, k]) * gw / (1.0 + gg)) / m
 
 
 def _check_positive(name: str, value: float) -> float:
@@ -157,20 +158,26 @@ class Vehicle(ABC):
     def gamma(self) -> float:
         """Coriolis bound of Property 2.3: ``||C(q, q')|| <= gamma ||q'||``."""
 
+    def _rows(self, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+        return (self.params[None, :], *(np.asarray(a, dtype=float)[None, :] for a in arrays))
+
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``M(q)``."""
-        return mass_matrix(self.kind, self.params, np.asarray(q, dtype=float))
+        return mass_matrix(self.kind, *self._rows(q), 0)
 
     def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``C(q, q')``."""
-        q = np.asarray(q, dtype=float)
-        return coriolis_matrix(self.kind, self.params, q, np.asarray(v, dtype=float))
+        return coriolis_matrix(self.kind, *self._rows(q, v), 0)
+
+    def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """``1/2 q'^T M(q) q'``."""
+        return kinetic_energy(self.kind, *self._rows(q, v), 0)
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``q'' = M(q)^{-1} (u - C(q, q') q')``."""
-        q = np.asarray(q, dtype=float)
-        out = np.empty_like(q)
-        acceleration(self.kind, self.params, q, np.asarray(v, float), np.asarray(u, float), out)
+        vp, qq, vv = self._rows(q, v)
+        out = np.empty(qq.shape[1])
+        acceleration(self.kind, vp, qq, vv, 0, np.asarray(u, dtype=float), out)
         return out
 
 

@@ -13,11 +13,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
-from lagav_env.control.avoidance import avoidance_gradient, avoidance_value
-from lagav_env.control.objective import objective_gradient, objective_value
+from lagav_env.control.avoidance import avoidance_slope, avoidance_value
+from lagav_env.control.objective import objective_slope, objective_value
 from lagav_env.vehicles import kinetic_energy
 
 
@@ -28,23 +27,24 @@ def avoidance_sum(q, R, h, grad_sum):
     Returns ``(sum over pairs of V^a, smallest pair distance)``.
     """
     N, n = q.shape
-    diff = np.empty(n)
-    grad = np.empty(n)
     grad_sum[:] = 0.0
     pair_sum = 0.0
     d_min = math.inf
     for i in range(N):
         for j in range(i + 1, N):
+            d = 0.0
             for k in range(n):
-                diff[k] = q[i, k] - q[j, k]
-            d = avoidance_gradient(diff, R, h, grad)
+                d += (q[i, k] - q[j, k]) ** 2
+            d = math.sqrt(d)
+            scale = avoidance_slope(d, R, h) / d if d > 0.0 else 0.0  # eq. (11)
             if d < d_min:
                 d_min = d
             if d < R:
                 pair_sum += avoidance_value(d, R, h)
                 for k in range(n):
-                    grad_sum[i, k] += grad[k]
-                    grad_sum[j, k] -= grad[k]
+                    g = scale * (q[i, k] - q[j, k])
+                    grad_sum[i, k] += g
+                    grad_sum[j, k] -= g
     return pair_sum, d_min
 
 
@@ -56,17 +56,17 @@ def control_law(q, v, qo, ag, R, h, uo, ua, u):
     """
     N, n = q.shape
     pair_sum, d_min = avoidance_sum(q, R, h, ua)
-    grad = np.empty(n)
-    c = np.empty(n)
     V = pair_sum
     for i in range(N):
+        d = 0.0
         for k in range(n):
-            c[k] = q[i, k] - qo[i, k]
-        d = objective_gradient(c, ag.alpha[i], ag.beta[i], grad)
+            d += (q[i, k] - qo[i, k]) ** 2
+        d = math.sqrt(d)
+        scale = objective_slope(d, ag.alpha[i], ag.beta[i]) / d if d > 0.0 else 0.0  # eq. (8)
         V += objective_value(d, ag.alpha[i], ag.beta[i])
-        V += kinetic_energy(ag.kind[i], ag.vp[i], q[i], v[i]) / ag.mubar[i]
+        V += kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
         for k in range(n):
-            uo[i, k] = -ag.mubar[i] * grad[k]
+            uo[i, k] = -ag.mubar[i] * scale * (q[i, k] - qo[i, k])
             ua[i, k] = -ag.mubar[i] * ua[i, k]
             u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * v[i, k]
     return V, d_min

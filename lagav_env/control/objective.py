@@ -1,7 +1,7 @@
 """Objective (set-point) control, eqs. (4), (5) and (8).
 
-All functions act on one agent; ``c = q - q^o`` is the offset from the set-point and
-``d = ||c||``. With ``k = beta pi / (2 alpha)``:
+All functions act on one agent at distance ``d = ||q - q^o||`` from its set-point. With
+``k = beta pi / (2 alpha)``:
 
 * eq. (5): ``V^o = (2 alpha / pi) atan(k d)``, so ``0 <= V^o < alpha`` (Props. 3.1-3.2);
 * eq. (8): ``dV^o/dq = 4 alpha^2 beta / (4 alpha^2 + beta^2 pi^2 d^2) * c / d``, of norm at most
@@ -33,13 +33,13 @@ def objective_slope(d, alpha, beta):
 
 
 @njit(cache=True)
-def objective_gradient(c, alpha, beta, out):
-    """Eq. (8): ``out = dV^o/dq`` for the offset ``c = q - q^o`` (0 at ``c = 0``)."""
+def objective_gradient(q, qo, alpha, beta, out):
+    """Eq. (8): ``out = dV^o/dq`` at ``q`` with set-point ``qo`` (0 at ``q = qo``); returns ``d``."""
     d = 0.0
-    for k in range(c.shape[0]):
-        d += c[k] * c[k]
+    for k in range(q.shape[0]):
+        d += (q[k] - qo[k]) ** 2
     d = math.sqrt(d)
     scale = objective_slope(d, alpha, beta) / d if d > 0.0 else 0.0
-    for k in range(c.shape[0]):
-        out[k] = scale * c[k]
+    for k in range(q.shape[0]):
+        out[k] = scale * (q[k] - qo[k])
     return d

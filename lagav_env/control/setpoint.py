@@ -48,61 +48,61 @@ def setpoint_initial(q0: np.ndarray, goal0: np.ndarray, a: np.ndarray, b: np.nda
 
 
 @njit(cache=True)
-def budget_distance(c, e, alpha, beta, budget):
-    """Largest ``s >= 0`` with ``V^o(||c - s e||) - V^o(||c||) <= budget`` (``e`` a unit vector).
+def budget_distance(d0, ce, alpha, beta, budget):
+    """Largest ``s >= 0`` with ``V^o(||c - s e||) - V^o(||c||) <= budget``, ``e`` a unit vector.
 
-    With ``k = beta pi / (2 alpha)``: ``V^o <= V^o(d0) + budget`` iff
-    ``atan(k d) <= atan(k d0) + budget pi / (2 alpha)``; if that reaches ``pi/2`` any ``s`` does.
-    Otherwise ``d <= d_a = tan(...) / k`` and ``||c - s e||^2 = d0^2 - 2 s c.e + s^2`` gives
-    ``s = c.e + sqrt((c.e)^2 + d_a^2 - d0^2)``.
+    Arguments are ``d0 = ||c||`` and ``ce = c . e``. With ``k = beta pi / (2 alpha)``:
+    ``V^o <= V^o(d0) + budget`` iff ``atan(k d) <= atan(k d0) + budget pi / (2 alpha)``; if that
+    reaches ``pi/2`` any ``s`` does. Otherwise ``d <= d_a = tan(...) / k``, and
+    ``||c - s e||^2 = d0^2 - 2 s c.e + s^2`` gives ``s = c.e + sqrt((c.e)^2 + d_a^2 - d0^2)``.
     """
-    d0_sq = 0.0
-    ce = 0.0
-    for k in range(c.shape[0]):
-        d0_sq += c[k] * c[k]
-        ce += c[k] * e[k]
     kk = beta * math.pi / (2.0 * alpha)
-    phi = math.atan(kk * math.sqrt(d0_sq)) + budget * math.pi / (2.0 * alpha)
+    phi = math.atan(kk * d0) + budget * math.pi / (2.0 * alpha)
     if phi >= 0.5 * math.pi:
         return math.inf
     d_a = math.tan(phi) / kk
-    disc = ce * ce + d_a * d_a - d0_sq
-    return ce + math.sqrt(max(disc, 0.0))
+    return ce + math.sqrt(max(ce * ce + d_a * d_a - d0 * d0, 0.0))
 
 
 @njit(cache=True)
-def setpoint_step(q, qo, goal, speed_sq, mubar, kappa, eps, kappa_o, alpha, beta, dt):
-    """Discrete eq. (6): move ``qo`` (in place) toward ``goal`` over one step ``dt``.
+def setpoint_step(q, qo, i, goal, speed_sq, mubar, kappa, eps, kappa_o, alpha, beta, dt):
+    """Discrete eq. (6): move agent ``i``'s set-point ``qo[i]`` (in place) toward ``goal`` over ``dt``.
 
-    ``q`` is the vehicle position after the step and ``speed_sq`` the ``||q'||^2`` that pays for
-    the step. Returns the distance moved.
+    ``q`` (N, n) holds the positions after the step, ``goal`` (n,) the goal at the step's end and
+    ``speed_sq`` the ``||q_i'||^2`` that pays for the step. Returns the distance moved.
     """
-    n = q.shape[0]
+    n = q.shape[1]
     gap = 0.0
     for k in range(n):
-        gap += (goal[k] - qo[k]) ** 2
+        gap += (goal[k] - qo[i, k]) ** 2
     gap = math.sqrt(gap)
     if gap == 0.0:
         return 0.0
-    e = np.empty(n)
-    c = np.empty(n)
-    raises = 0.0  # dV^o/dq^o . e, up to the positive factor slope / d
+    ce = 0.0  # c . e with c = q - qo, e = (goal - qo) / gap
     d_sq = 0.0
     for k in range(n):
-        e[k] = (goal[k] - qo[k]) / gap
-        c[k] = q[k] - qo[k]
-        raises -= c[k] * e[k]
-        d_sq += c[k] * c[k]
+        c = q[i, k] - qo[i, k]
+        ce += c * (goal[k] - qo[i, k]) / gap
+        d_sq += c * c
+    d = math.sqrt(d_sq)
     budget = eps * kappa * speed_sq * dt / mubar
-    if raises > 0.0:
-        # rate-limited branch: speed eps kappa / mubar ||q'||^2 / ||dV^o/dq^o||
-        step = budget / objective_slope(math.sqrt(d_sq), alpha, beta)
+    if ce < 0.0:
+        # dV^o/dq^o . e = -slope c.e / d > 0: speed eps kappa ||q'||^2 / (mubar ||dV^o/dq^o||)
+        step = budget / objective_slope(d, alpha, beta)
     else:
         step = gap * -math.expm1(-kappa_o * dt)
-    step = min(step, gap, budget_distance(c, e, alpha, beta, budget))
+    step = min(step, gap, budget_distance(d, ce, alpha, beta, budget))
     for k in range(n):
-        qo[k] += step * e[k]
+        qo[i, k] += step * (goal[k] - qo[i, k]) / gap
     return step
+
+
+@njit(cache=True)
+def _lead_index(c):
+    lead = 0
+    while lead < c.shape[0] - 1 and c[lead] == 0.0:
+        lead += 1
+    return lead
 
 
 @njit(cache=True)
@@ -111,16 +111,13 @@ def deadlock_direction(c, out):
 
     ``l`` is the first index with ``c_l != 0``; ``w . c = 0``. Returns ``||w||``.
     """
-    n = c.shape[0]
-    lead = 0
-    while lead < n - 1 and c[lead] == 0.0:
-        lead += 1
+    lead = _lead_index(c)
     rest = 0.0
-    for k in range(n):
+    for k in range(c.shape[0]):
         if k != lead:
             rest += c[k]
     norm_sq = 0.0
-    for k in range(n):
+    for k in range(c.shape[0]):
         out[k] = -rest if k == lead else c[lead]
         norm_sq += out[k] * out[k]
     return math.sqrt(norm_sq)
@@ -133,22 +130,23 @@ def near_deadlock(speed, uo_norm, ua_norm, uoa_norm, delta, upsilon):
 
 
 @njit(cache=True)
-def deadlock_rotate(q, qo, kappa_o, dt):
-    """Apply eq. (22) over ``dt`` as an exact rotation of ``c = q - qo`` (``qo`` updated in place).
+def deadlock_rotate(q, qo, i, kappa_o, dt, scratch):
+    """Apply eq. (22) to agent ``i`` over ``dt`` as an exact rotation of ``c = q_i - qo_i``.
 
-    ``q^o`` moves along ``w``, so ``c`` turns toward ``-w`` at angular rate ``kappa^o ||w|| / ||c||``.
-    Returns the angle turned.
+    ``qo[i]`` moves along ``w``, so ``c`` turns toward ``-w`` at angular rate
+    ``kappa^o ||w|| / ||c||``. ``scratch`` holds two rows of length n. Returns the angle turned
+    (0 at ``q_i = qo_i``).
     """
-    n = q.shape[0]
-    c = np.empty(n)
+    n = q.shape[1]
+    c = scratch[0]
+    w = scratch[1]
     d = 0.0
     for k in range(n):
-        c[k] = q[k] - qo[k]
+        c[k] = q[i, k] - qo[i, k]
         d += c[k] * c[k]
     d = math.sqrt(d)
     if d == 0.0:
         return 0.0
-    w = np.empty(n)
     w_norm = deadlock_direction(c, w)
     if w_norm == 0.0:
         return 0.0
@@ -156,5 +154,5 @@ def deadlock_rotate(q, qo, kappa_o, dt):
     cos_a = math.cos(angle)
     sin_a = math.sin(angle)
     for k in range(n):
-        qo[k] = q[k] - (cos_a * c[k] - sin_a * d * w[k] / w_norm)
+        qo[i, k] = q[i, k] - (cos_a * c[k] - sin_a * d * w[k] / w_norm)
     return angle
