@@ -1,0 +1,191 @@
+"""Parameter design and the collision certificate of Prop. 4.3.
+
+The proof of Prop. 4.3 runs: ``dV/dt <= 0`` for ``V`` of eq. (18) (eq. 19), and a pair reaching
+distance ``r`` would need ``V >= V^a_ij(r) = (R + h)/2 - r``. So no pair reaches ``r`` if
+
+* eq. (17): ``sum_i (alpha_i + lam_hi_i eta0_i^2 / (2 mubar_i)) < (R + h)/2 - r``, which bounds
+  ``V(0)`` using ``V^o < alpha`` and ``V^a(0) = 0`` (initial separation >= R), or
+* the sharp form: ``V(0) < (R + h)/2 - r`` with the actual ``V(0)`` of eq. (18).
+
+Both assume the closed loop is the law (3) itself, i.e. the actuator limit never binds: that is
+Prop. 4.3(ii), which needs ``||q_i'(0)|| <= eta_i`` (Prop. 4.4) and ``mubar`` from eq. (16) with a
+*valid* neighbour bound. With eq. (15) as printed (``packing="paper"``) (ii) is not proved.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from lagav_env.control.avoidance import avoidance_value
+from lagav_env.params import SwarmParams
+from lagav_env.scenario import Scenario, pair_distances
+from lagav_env.sim import evaluate
+
+
+@dataclass(frozen=True)
+class Inequality:
+    """``lhs < rhs``; ``margin = rhs - lhs`` (positive when it holds)."""
+
+    lhs: float
+    rhs: float
+
+    @property
+    def margin(self) -> float:
+        return self.rhs - self.lhs
+
+    @property
+    def holds(self) -> bool:
+        return self.lhs < self.rhs
+
+    def as_dict(self) -> dict:
+        return {"lhs": self.lhs, "rhs": self.rhs, "margin": self.margin, "holds": self.holds}
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """What Prop. 4.3 guarantees for one initial state, and why not where it does not.
+
+    ``collision_free`` is proved when (eq. 17 holds with separation >= R, or the sharp form holds)
+    and the actuation bound is proved; ``actuation_bounded`` (Prop. 4.3(ii)) needs the speed
+    premise and a valid neighbour bound.
+    """
+
+    eq17: Inequality
+    sharp: Inequality
+    premises: dict[str, bool]
+    failed_premises: tuple[str, ...]
+    min_initial_separation: float
+    kinetic_part: float
+    V0: float
+
+    @property
+    def actuation_bounded(self) -> bool:
+        return self.premises["initial speeds <= eta"] and self.premises["mubar from a valid neighbour bound"]
+
+    @property
+    def collision_free(self) -> bool:
+        barrier = (self.eq17.holds and self.premises["initial separation >= R"]) or self.sharp.holds
+        return barrier and self.actuation_bounded
+
+    def as_dict(self) -> dict:
+        out = asdict(self)
+        out["eq17"] = self.eq17.as_dict()
+        out["sharp"] = self.sharp.as_dict()
+        out["failed_premises"] = list(self.failed_premises)
+        out["actuation_bounded"] = self.actuation_bounded
+        out["collision_free"] = self.collision_free
+        return out
+
+    def report(self) -> str:
+        """A short human-readable account."""
+        lines = [
+            f"eq. (17): {self.eq17.lhs:.4f} < {self.eq17.rhs:.4f} ? {self.eq17.holds} "
+            f"(margin {self.eq17.margin:+.4f}; kinetic part {self.kinetic_part:.4f})",
+            f"sharp V(0) = {self.sharp.lhs:.4f} < {self.sharp.rhs:.4f} ? {self.sharp.holds} "
+            f"(margin {self.sharp.margin:+.4f})",
+        ]
+        lines += [f"premise failed: {p}" for p in self.failed_premises]
+        verdict = "collision-free by Prop. 4.3" if self.collision_free else "NOT covered by Prop. 4.3"
+        lines.append(f"verdict: {verdict}")
+        return "\n".join(lines)
+
+
+def barrier(params: SwarmParams) -> float:
+    """Right side of eq. (17): ``V^a`` at distance ``r``, ``(R + h)/2 - r``."""
+    return avoidance_value(params.r, params.R, params.h)
+
+
+def kinetic_terms(params: SwarmParams, eta0: np.ndarray) -> np.ndarray:
+    """``lam_hi_i eta0_i^2 / (2 mubar_i)`` per agent (eq. 17)."""
+    lam_hi = np.array([a.vehicle.lam_hi for a in params.agents])
+    return lam_hi * np.asarray(eta0, float) ** 2 / (2 * params.mubar)
+
+
+def lyapunov(params: SwarmParams, q: np.ndarray, v: np.ndarray, qo: np.ndarray) -> float:
+    """``V`` of eq. (18) at one state, from the simulation kernel's own evaluation."""
+    return float(evaluate(q, v, qo, params.kernel, params.R, params.h)[3])
+
+
+def certify(scenario: Scenario, eta0: np.ndarray | None = None) -> Certificate:
+    """Evaluate Prop. 4.3 for ``scenario``'s initial state.
+
+    ``eta0`` (N,) are the initial-speed bounds of eq. (17); by default the actual initial speeds.
+    """
+    params = scenario.params
+    state = scenario.initial_state()
+    speeds = np.linalg.norm(state.v, axis=1)
+    eta0 = speeds if eta0 is None else np.asarray(eta0, float)
+    if eta0.shape != (params.N,) or np.any(~np.isfinite(eta0)) or np.any(eta0 < 0):
+        raise ValueError(f"eta0 must be {params.N} finite non-negative speed bounds, got {eta0!r}")
+    rhs = barrier(params)
+    kinetic = float(kinetic_terms(params, eta0).sum())
+    eq17 = Inequality(float(params.column("alpha").sum()) + kinetic, rhs)
+    V0 = lyapunov(params, state.q, state.v, state.qo)
+    min_sep = float(pair_distances(state.q).min()) if params.N > 1 else math.inf
+    premises = {
+        "r <= h < R": params.r <= params.h < params.R,
+        "kappa > gamma lam_hi / lam_lo": all(
+            a.kappa > a.vehicle.gamma * a.vehicle.lam_hi / a.vehicle.lam_lo for a in params.agents
+        ),
+        "initial separation >= R": min_sep >= params.R,
+        "initial speeds <= eta0": bool(np.all(speeds <= eta0 + 1e-12)),
+        "initial speeds <= eta": bool(np.all(speeds <= params.eta)),
+        "mubar from a valid neighbour bound": bool(np.all(params.mubar <= params.mubar_valid * (1 + 1e-12))),
+        "eq. (17)": eq17.holds,
+    }
+    failed = tuple(name for name, ok in premises.items() if not ok)
+    return Certificate(
+        eq17=eq17,
+        sharp=Inequality(V0, rhs),
+        premises=premises,
+        failed_premises=failed,
+        min_initial_separation=min_sep,
+        kinetic_part=kinetic,
+        V0=V0,
+    )
+
+
+def size_alpha(scenario: Scenario, form: str = "eq17", margin: float = 0.1) -> float:
+    """A common ``alpha`` for all agents so that the certificate holds with relative ``margin``.
+
+    ``form="eq17"``: ``N alpha + kinetic = (1 - margin) barrier``. ``form="sharp"``: the largest
+    ``alpha`` with ``V(0) <= (1 - margin) barrier`` (``V^o`` grows with ``alpha``; bisection).
+    Raises ``ValueError`` when no positive ``alpha`` exists (the initial kinetic and avoidance
+    energy alone exceed the budget), saying by how much.
+    """
+    if not 0 <= margin < 1:
+        raise ValueError(f"margin must lie in [0, 1), got {margin!r}")
+    params = scenario.params
+    budget = (1 - margin) * barrier(params)
+    if form == "eq17":
+        kinetic = float(kinetic_terms(params, np.linalg.norm(scenario.v0, axis=1)).sum())
+        alpha = (budget - kinetic) / params.N
+        if alpha <= 0:
+            raise ValueError(
+                f"no alpha > 0 satisfies eq. (17): the kinetic part {kinetic:.4f} alone exceeds the "
+                f"budget {budget:.4f}; lower the initial speeds or raise mubar"
+            )
+        return alpha
+    if form != "sharp":
+        raise ValueError(f"form must be 'eq17' or 'sharp', got {form!r}")
+
+    def V0(alpha: float) -> float:
+        s = replace(scenario, params=params.with_agents(alpha=alpha))
+        st = s.initial_state()
+        return lyapunov(s.params, st.q, st.v, st.qo)
+
+    lo, hi = 0.0, 1.0
+    if V0(1e-12) >= budget:
+        raise ValueError(
+            f"no alpha > 0 satisfies the sharp certificate: V(0) without the objective is "
+            f"{V0(1e-12):.4f} against the budget {budget:.4f}"
+        )
+    while V0(hi) < budget:
+        lo, hi = hi, 2 * hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if V0(mid) < budget else (lo, mid)
+    return lo
