@@ -8,9 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lagav_env.scenario import Scenario
-from lagav_env.sim import DEFAULT_DT, Diagnostics, evaluate, run_steps
-
-METHOD = "semi_implicit_euler"
+from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD, Diagnostics, evaluate, kernel_config, run_steps
 
 
 @dataclass(frozen=True)
@@ -34,7 +32,7 @@ class Trajectory:
     interval_max_ratio: np.ndarray
     diagnostics: Diagnostics
     dt: float
-    method: str = METHOD
+    method: str
 
     def distance_to_goal(self, time: float) -> np.ndarray:
         """``||q_i - q*_i||`` at the sample nearest ``time``, shape (N,)."""
@@ -54,6 +52,7 @@ def simulate(
     dt: float = DEFAULT_DT,
     record_every: float = 1.0,
     progress: bool = False,
+    method: str = DEFAULT_METHOD,
 ) -> Trajectory:
     """Integrate ``scenario`` for ``duration`` seconds with step ``dt``, recording every ``record_every``.
 
@@ -65,6 +64,7 @@ def simulate(
             raise ValueError(f"{name} must be a finite positive number of seconds, got {value!r}")
     params = scenario.params
     ag = params.kernel
+    kernel_config(params, method)  # validates the method before the run
     steps_per_record = max(1, round(record_every / dt))
     n_records = math.ceil(round(duration / dt) / steps_per_record)
     state = scenario.initial_state()
@@ -91,7 +91,7 @@ def simulate(
         goal0 = scenario.goal(time)
         span = steps_per_record * dt
         goal_vel = (scenario.goal(time + span) - goal0) / span
-        run_steps(params, state, goal0, goal_vel, dt, steps_per_record, diagnostics)
+        run_steps(params, state, goal0, goal_vel, dt, steps_per_record, diagnostics, method)
         interval_min[k], interval_ratio[k] = diagnostics.close_window()
         time = (k + 1) * span
         if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
@@ -107,6 +107,7 @@ def simulate(
         interval_max_ratio=interval_ratio,
         diagnostics=diagnostics,
         dt=dt,
+        method=method,
         **rec,
     )
 

@@ -28,6 +28,7 @@ in continuous time ``dV/dt <= 0``).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,6 +42,17 @@ from lagav_env.vehicles import acceleration, mass_times
 
 #: Default step (s); see README "Step-size study" for the convergence figures behind it.
 DEFAULT_DT = 0.01
+#: Integration methods. Both step eq. (1) by semi-implicit Euler and the set-point by the
+#: budgeted eq. (6); ``"imex"`` takes the objective term implicitly (:func:`implicit_objective`),
+#: ``"explicit"`` evaluates it at the state and lets ``V`` grow where the cone of ``V^o`` is crossed.
+METHODS = {
+    "imex": "semi-implicit Euler, implicit objective term",
+    "explicit": "semi-implicit Euler, explicit objective term",
+}
+DEFAULT_METHOD = "imex"
+
+#: Swarm-wide settings the kernel reads.
+KernelConfig = namedtuple("KernelConfig", "R h deadlock_escape implicit_objective")
 
 
 @njit(cache=True)
@@ -89,10 +101,11 @@ MIN_DIST, MIN_DIST_T, V_LAST, MAX_DV, MAX_DV_T = range(5)
 
 
 @njit(cache=True)
-def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag, counts, window):
+def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, cfg, diag, counts, window):
     """Advance one swarm ``n_steps`` steps in place (see module docstring).
 
-    ``goal`` is the goal at ``t0`` and moves at ``goal_vel`` over the call. Accumulators, updated
+    ``goal`` is the goal at ``t0`` and moves at ``goal_vel`` over the call; ``ag`` is a
+    :class:`lagav_env.params.KernelAgents`, ``cfg`` a :class:`KernelConfig`. Accumulators, updated
     in place: ``diag`` (5,) for the whole run, slots ``MIN_DIST, MIN_DIST_T`` (smallest pair
     distance and its time), ``V_LAST`` (V at the start of the last step, NaN before the first),
     ``MAX_DV, MAX_DV_T`` (largest one-step increase of V and the time it started); ``counts`` (N, 2)
@@ -100,6 +113,7 @@ def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag,
     smallest pair distance and each agent's largest ``||u_i|| / mu_i`` (the caller resets it).
     """
     N, n = q.shape
+    R, h = cfg.R, cfg.h
     uo = np.empty((N, n))
     ua = np.empty((N, n))
     u = np.empty((N, n))
@@ -133,13 +147,14 @@ def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag,
                 uoa_sq += (uo[i, k] + ua[i, k]) ** 2
                 ui[k] = u[i, k]
                 uoi[k] = uo[i, k]
-            escape = deadlock and near_deadlock(
+            escape = cfg.deadlock_escape and near_deadlock(
                 math.sqrt(speed_sq), math.sqrt(uo_sq), math.sqrt(ua_sq), math.sqrt(uoa_sq),
                 ag.delta[i], ag.upsilon[i],
             )  # fmt: skip
-            implicit_objective(
-                ag.kind[i], ag.vp, q, v, qo, i, ui, uoi, ag.mubar[i], ag.alpha[i], ag.beta[i], dt, acc, g
-            )
+            if cfg.implicit_objective:
+                implicit_objective(
+                    ag.kind[i], ag.vp, q, v, qo, i, ui, uoi, ag.mubar[i], ag.alpha[i], ag.beta[i], dt, acc, g
+                )
             ratio = _norm(ui) / ag.mu[i]
             if ratio > window[1 + i]:
                 window[1 + i] = ratio
@@ -165,7 +180,7 @@ def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag,
 
 
 @njit(cache=True)
-def advance_batch(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock, diag, counts, window):
+def advance_batch(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, cfg, diag, counts, window):
     """:func:`advance` over a batch: every array gains a leading axis B (``ag`` is shared)."""
     for b in range(q.shape[0]):
         advance(
@@ -178,9 +193,7 @@ def advance_batch(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, R, h, deadlock,
             dt,
             n_steps,
             ag,
-            R,
-            h,
-            deadlock,
+            cfg,
             diag[b],
             counts[b],
             window[b],
@@ -270,6 +283,13 @@ class Diagnostics:
         return self.counts[:, 1].copy()
 
 
+def kernel_config(params: SwarmParams, method: str = DEFAULT_METHOD) -> KernelConfig:
+    """The kernel's swarm-wide settings for ``params`` and integration ``method`` (see :data:`METHODS`)."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+    return KernelConfig(float(params.R), float(params.h), bool(params.deadlock_escape), method == "imex")
+
+
 def run_steps(
     params: SwarmParams,
     state: SwarmState,
@@ -278,11 +298,11 @@ def run_steps(
     dt: float,
     n_steps: int,
     diagnostics: Diagnostics,
+    method: str = DEFAULT_METHOD,
 ) -> None:
     """Advance ``state`` (in place, ``state.t`` too) by ``n_steps`` kernel steps of ``dt``."""
     advance(
         state.q, state.v, state.qo, goal, goal_vel, state.t, dt, n_steps, params.kernel,
-        params.R, params.h, params.deadlock_escape, diagnostics.diag, diagnostics.counts,
-        diagnostics.window,
+        kernel_config(params, method), diagnostics.diag, diagnostics.counts, diagnostics.window,
     )  # fmt: skip
     state.t += n_steps * dt

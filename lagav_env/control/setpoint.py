@@ -20,9 +20,9 @@ the exact flow ``1 - exp(-kappa^o dt)`` of ``q^o' = kappa^o (q* - q^o)`` for a g
 **Deadlock escape** (eq. 22). Near the unwanted equilibria of Prop. 5.1 (``||q'|| <= delta``,
 ``u^o != 0``, ``u^a != 0``, ``||u^o + u^a|| <= upsilon``), ``q^o' = kappa^o w`` where ``w`` has every
 entry equal to ``c_l`` except the l-th, ``-sum_{k != l} c_k`` (``c = q - q^o``), so ``w . c = 0``.
-Here ``l`` is the first index with ``c_l != 0`` (the paper allows any such ``l``): a fixed choice
-keeps the sense of rotation (in 2-D, ``w`` is ``c`` turned by +90 degrees), whereas picking the
-largest ``|c_l|`` flips the sense on the diagonals and stalls the escape there. The
+Here ``l = 0`` unless that makes ``w = 0`` (the paper allows any ``l`` with ``c_l != 0``): a fixed
+choice keeps the sense of rotation (in 2-D, ``w`` is ``c`` turned by +90 degrees), whereas picking
+the largest ``|c_l|`` flips the sense on the diagonals and stalls the escape there. The
 step is applied as an exact rotation of ``c`` in the plane of ``c`` and ``w``, by the angle
 ``kappa^o ||w|| dt / ||c||``: ``||c||``, hence ``V^o``, is unchanged, as eq. (22) is in continuous time.
 """
@@ -61,7 +61,8 @@ def budget_distance(d0, ce, alpha, beta, budget):
     if phi >= 0.5 * math.pi:
         return math.inf
     d_a = math.tan(phi) / kk
-    return ce + math.sqrt(max(ce * ce + d_a * d_a - d0 * d0, 0.0))
+    # rounding can put d_a a hair below d0, which would make s slightly negative
+    return max(0.0, ce + math.sqrt(max(ce * ce + d_a * d_a - d0 * d0, 0.0)))
 
 
 @njit(cache=True)
@@ -98,29 +99,25 @@ def setpoint_step(q, qo, i, goal, speed_sq, mubar, kappa, eps, kappa_o, alpha, b
 
 
 @njit(cache=True)
-def _lead_index(c):
-    lead = 0
-    while lead < c.shape[0] - 1 and c[lead] == 0.0:
-        lead += 1
-    return lead
-
-
-@njit(cache=True)
 def deadlock_direction(c, out):
     """Eq. (22): ``out = w`` with ``w_k = c_l`` for ``k != l`` and ``w_l = -sum_{k != l} c_k``.
 
-    ``l`` is the first index with ``c_l != 0``; ``w . c = 0``. Returns ``||w||``.
+    ``w . c = 0`` for every ``l``. ``l`` is the first index for which ``w != 0`` (``l = 0`` unless
+    ``c_0 = 0`` and the other entries cancel), so in 2-D ``w`` is always ``c`` turned by +90 degrees.
+    Returns ``||w||`` (0 only for ``c = 0``).
     """
-    lead = _lead_index(c)
-    rest = 0.0
-    for k in range(c.shape[0]):
-        if k != lead:
-            rest += c[k]
-    norm_sq = 0.0
-    for k in range(c.shape[0]):
-        out[k] = -rest if k == lead else c[lead]
-        norm_sq += out[k] * out[k]
-    return math.sqrt(norm_sq)
+    n = c.shape[0]
+    total = 0.0
+    for k in range(n):
+        total += c[k]
+    for lead in range(n):
+        norm_sq = 0.0
+        for k in range(n):
+            out[k] = -(total - c[lead]) if k == lead else c[lead]
+            norm_sq += out[k] * out[k]
+        if norm_sq > 0.0:
+            return math.sqrt(norm_sq)
+    return 0.0
 
 
 @njit(cache=True)

@@ -8,7 +8,7 @@ import pytest
 from lagav_env import AgentParams, DoubleIntegrator, Scenario, SwarmParams, TerrainVehicle, paper
 from lagav_env.control.design import certify, size_alpha
 from lagav_env.rollout import simulate
-from lagav_env.sim import Diagnostics, SwarmState, advance_batch, run_steps
+from lagav_env.sim import Diagnostics, SwarmState, advance_batch, kernel_config, run_steps
 
 
 def head_on(deadlock_escape: bool, alpha: float | None = None) -> Scenario:
@@ -121,8 +121,8 @@ def test_batch_kernel_matches_single_swarm():
     counts = np.zeros((B, params.N, 2), dtype=np.int64)
     window = np.stack([Diagnostics(params.N).window for _ in range(B)])
     ag = params.kernel
-    advance_batch(q, v, qo, goal, np.zeros_like(goal), 0.0, 0.01, 500, ag, params.R, params.h, True,
-                  diag, counts, window)  # fmt: skip
+    cfg = kernel_config(params)
+    advance_batch(q, v, qo, goal, np.zeros_like(goal), 0.0, 0.01, 500, ag, cfg, diag, counts, window)
     for b, st in enumerate(states):
         diagnostics = Diagnostics(params.N)
         run_steps(params, st, scenario.goals, np.zeros_like(goal[0]), 0.01, 500, diagnostics)
@@ -178,3 +178,28 @@ def test_run_steps_advances_time():
     run_steps(scenario.params, state, scenario.goals, np.zeros_like(scenario.goals), 0.01, 10,
               Diagnostics(12))  # fmt: skip
     assert state.t == pytest.approx(0.1)
+
+
+def chase() -> Scenario:
+    """One Table I agent whose set-point starts 10 m ahead on the way to a goal 30 m away."""
+    agent = AgentParams(vehicle=DoubleIntegrator(3.0), mu=1000.0, kappa=10.0, alpha=0.688, a=2.0, b=1.0)
+    params = SwarmParams(agents=(agent,), R=6.0, r=4.0, h=5.5, packing="paper")
+    return Scenario("chase", params, np.zeros((1, 2)), np.zeros((1, 2)), np.array([[30.0, 0.0]]))
+
+
+def test_explicit_objective_pumps_energy_where_the_agent_crosses_its_setpoint():
+    """The finding behind the default method (README, "What an accurate integration shows")."""
+    implicit = simulate(chase(), 100.0, record_every=0.05, method="imex")
+    explicit = simulate(chase(), 100.0, record_every=0.05, method="explicit")
+    # the same motion (to O(dt)) until the agent catches its set-point near t = 70 s
+    early = implicit.t <= 60.0
+    np.testing.assert_allclose(implicit.q[early], explicit.q[early], atol=0.01)
+    # imex: braked by the cone, at rest on the set-point, V never grew
+    assert implicit.diagnostics.max_lyapunov_increase < 1e-12
+    assert np.linalg.norm(implicit.v[-1]) < 1e-9
+    assert np.linalg.norm(implicit.q[-1] - implicit.qo[-1]) < 1e-9
+    assert implicit.distance_to_goal(100.0)[0] > 5.0
+    # explicit: pulled forward across the apex, the set-point leapfrogs, V grows, the agent races
+    assert explicit.diagnostics.max_lyapunov_increase > 0.05
+    assert np.linalg.norm(explicit.v, axis=-1).max() > 20.0
+    assert explicit.distance_to_goal(100.0)[0] < 0.1

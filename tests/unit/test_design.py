@@ -66,7 +66,7 @@ def test_sized_alpha_certifies_paper_packing(form):
 
 def test_sized_alpha_certifies_valid_packing():
     scenario = paper.section_vi(packing="valid")
-    with pytest.raises(ValueError, match="kinetic part 1.5840 alone exceeds"):
+    with pytest.raises(ValueError, match=r"kinetic part 1\.5840 alone exceeds"):
         size_alpha(scenario, margin=0.1)
     alpha = size_alpha(scenario, margin=0.05)
     cert = certify(paper.section_vi(alpha=alpha, packing="valid"))

@@ -1,0 +1,126 @@
+"""The ``lagav`` command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from lagav_env import paper
+from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD, METHODS
+
+
+def _alpha(text: str) -> float | str:
+    if text in ("table", "certified", "certified-sharp"):
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"alpha must be a positive number, 'table', 'certified' or 'certified-sharp', got {text!r}"
+        ) from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"alpha must be positive, got {value}")
+    return value
+
+
+def _add_variant(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--alpha",
+        type=_alpha,
+        default="table",
+        help="'table' (0.688 as printed, default), 'certified' / 'certified-sharp' (sized so that "
+        "eq. (17) / its sharp form holds), or a number",
+    )
+    p.add_argument(
+        "--packing",
+        choices=("paper", "valid"),
+        default="paper",
+        help="neighbour bound for mubar (eq. 16): 'paper' = eq. (15) as printed, as Table I (default); "
+        "'valid' = the corrected bound that Prop. 4.3(ii) needs",
+    )
+    p.add_argument("--margin", type=float, default=0.1, help="relative margin for --alpha certified*")
+    p.add_argument("--no-deadlock-escape", action="store_true", help="disable eq. (22)")
+
+
+def _variant(args: argparse.Namespace):
+    from lagav_env.reproduce import Variant
+
+    return Variant(
+        alpha=args.alpha,
+        packing=args.packing,
+        margin=args.margin,
+        deadlock_escape=not args.no_deadlock_escape,
+    )
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from lagav_env.reproduce import reproduce, table
+
+    summary = reproduce(
+        Path(args.out),
+        _variant(args),
+        duration=args.duration,
+        dt=args.dt,
+        record_every=args.record_every,
+        figures=not args.no_figures,
+        progress=not args.quiet,
+        method=args.method,
+    )
+    print(table(summary))
+    print(
+        f"wrote {args.out}/summary.json, trajectories.npz"
+        + ("" if args.no_figures else ", fig3.png, diagnostics.png")
+    )
+    return 0
+
+
+def _certify(args: argparse.Namespace) -> int:
+    from lagav_env.control.design import certify
+
+    cert = certify(_variant(args).scenario())
+    print(json.dumps(cert.as_dict(), indent=2) if args.json else cert.report())
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="lagav", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    rep = sub.add_parser("reproduce", help="run the paper's Section VI example (Table I) and summarise it")
+    rep.add_argument("--out", default="out/paper12", help="output folder (default: out/paper12)")
+    rep.add_argument("--duration", type=float, default=paper.DURATION, help="simulated seconds (20000)")
+    rep.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"integration step, s ({DEFAULT_DT})")
+    rep.add_argument(
+        "--method",
+        choices=sorted(METHODS),
+        default=DEFAULT_METHOD,
+        help="integrator: "
+        + "; ".join(f"{k} = {v}" for k, v in METHODS.items())
+        + f" (default {DEFAULT_METHOD})",
+    )
+    rep.add_argument("--record-every", type=float, default=1.0, help="recording interval, s (1.0)")
+    rep.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib needed)")
+    rep.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_variant(rep)
+    rep.set_defaults(func=_reproduce)
+
+    cer = sub.add_parser("certify", help="evaluate Prop. 4.3's certificate for the Section VI example")
+    cer.add_argument("--json", action="store_true", help="print the report as JSON")
+    _add_variant(cer)
+    cer.set_defaults(func=_certify)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as err:
+        print(f"lagav: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,165 @@
+"""The paper's Section VI example, run in full and summarised (``lagav reproduce``)."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from lagav_env import paper
+from lagav_env.control.design import certify, size_alpha
+from lagav_env.params import Packing
+from lagav_env.rollout import Trajectory, simulate
+from lagav_env.scenario import Scenario
+from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD
+
+#: Times at which the summary reports every agent's distance to its goal (s).
+REPORT_TIMES = (400.0, 2200.0, 8800.0, 20_000.0)
+#: An agent has arrived when it is this close to its goal (m).
+ARRIVAL_TOLERANCE = 0.5
+
+
+@dataclass(frozen=True)
+class Variant:
+    """Which version of the example to run.
+
+    ``alpha``: a number, ``"table"`` (0.688 as printed), ``"certified"`` (sized by eq. (17)) or
+    ``"certified-sharp"`` (sized by the sharp form), both with relative ``margin``.
+    """
+
+    alpha: float | str = "table"
+    packing: Packing = "paper"
+    margin: float = 0.1
+    deadlock_escape: bool = True
+
+    def scenario(self) -> Scenario:
+        base = paper.section_vi(packing=self.packing)
+        if self.alpha == "table":
+            alpha = paper.ALPHA_TABLE_I
+        elif self.alpha in ("certified", "certified-sharp"):
+            form = "eq17" if self.alpha == "certified" else "sharp"
+            alpha = size_alpha(base, form=form, margin=self.margin)
+        elif isinstance(self.alpha, str):
+            raise ValueError(
+                f"alpha must be a number, 'table', 'certified' or 'certified-sharp', got {self.alpha!r}"
+            )
+        else:
+            alpha = float(self.alpha)
+        scenario = paper.section_vi(alpha=alpha, packing=self.packing)
+        return replace(scenario, params=replace(scenario.params, deadlock_escape=self.deadlock_escape))
+
+
+def arrival_times(traj: Trajectory, tolerance: float = ARRIVAL_TOLERANCE) -> list[float | None]:
+    """First sample time at which each agent is within ``tolerance`` of its goal (None if never)."""
+    dist = np.linalg.norm(traj.q - traj.goals, axis=-1)
+    out: list[float | None] = []
+    for i in range(dist.shape[1]):
+        hit = np.flatnonzero(dist[:, i] <= tolerance)
+        out.append(float(traj.t[hit[0]]) if hit.size else None)
+    return out
+
+
+def summarize(scenario: Scenario, traj: Trajectory, wall_seconds: float) -> dict:
+    """The figures of ``summary.json``."""
+    params = scenario.params
+    cert = certify(scenario)
+    d = traj.diagnostics
+    report_times = [t for t in REPORT_TIMES if t <= traj.t[-1] + 1e-9] or [float(traj.t[-1])]
+    return {
+        "scenario": scenario.name,
+        "alpha": float(params.agents[0].alpha),
+        "packing": params.packing,
+        "deadlock_escape": params.deadlock_escape,
+        "nbar": params.nbar_paper,
+        "nbar_valid": params.nbar_valid,
+        "nbar_used_for_mubar": params.nbar,
+        "eps": params.eps.tolist(),
+        "eta": params.eta.tolist(),
+        "mubar": params.mubar.tolist(),
+        "certificate": cert.as_dict(),
+        "dt": traj.dt,
+        "method": traj.method,
+        "sim_seconds": float(traj.t[-1]),
+        "wall_seconds": wall_seconds,
+        "min_pair_distance": d.min_pair_distance,
+        "min_pair_distance_time": d.min_pair_distance_time,
+        "r": params.r,
+        "collision": d.min_pair_distance <= params.r,
+        "max_control_ratio": float(d.ratio_max.max()),
+        "saturation_active": bool(d.saturated_steps.sum() > 0),
+        "saturated_steps": d.saturated_steps.tolist(),
+        "deadlock_escape_steps": d.deadlock_steps.tolist(),
+        "V0": float(traj.V[0]),
+        "V_final": float(traj.V[-1]),
+        "max_lyapunov_increase": d.max_lyapunov_increase,
+        "distance_to_goal": {f"{t:g}": traj.distance_to_goal(t).tolist() for t in report_times},
+        "arrival_tolerance": ARRIVAL_TOLERANCE,
+        "arrival_time": arrival_times(traj),
+    }
+
+
+def table(summary: dict) -> str:
+    """The key figures as a short text table."""
+    c = summary["certificate"]
+    rows = [
+        ("alpha / packing", f"{summary['alpha']:.4g} / {summary['packing']}"),
+        ("Nbar eq.(15) / valid", f"{summary['nbar']} / {summary['nbar_valid']}"),
+        ("eq.(17) lhs < rhs", f"{c['eq17']['lhs']:.3f} < {c['eq17']['rhs']:.3f}: {c['eq17']['holds']}"),
+        ("sharp V(0) < rhs", f"{c['sharp']['lhs']:.3f} < {c['sharp']['rhs']:.3f}: {c['sharp']['holds']}"),
+        ("certified", str(c["collision_free"])),
+        ("dt / method", f"{summary['dt']} / {summary['method']}"),
+        ("simulated / wall (s)", f"{summary['sim_seconds']:.0f} / {summary['wall_seconds']:.1f}"),
+        (
+            "min pair distance (m)",
+            f"{summary['min_pair_distance']:.4f} at t = {summary['min_pair_distance_time']:.2f} s "
+            f"(r = {summary['r']})",
+        ),
+        ("max ||u_i||/mu_i", f"{summary['max_control_ratio']:.4f}"),
+        ("V(0) -> V(end)", f"{summary['V0']:.4f} -> {summary['V_final']:.4f}"),
+        ("max increase of V", f"{summary['max_lyapunov_increase']:.3e}"),
+    ]
+    for t, dist in summary["distance_to_goal"].items():
+        rows.append((f"dist. to goal at {t} s", " ".join(f"{x:.1f}" for x in dist)))
+    arrivals = ["-" if a is None else f"{a:.0f}" for a in summary["arrival_time"]]
+    rows.append((f"arrival (<{summary['arrival_tolerance']} m) s", " ".join(arrivals)))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def reproduce(
+    out: Path,
+    variant: Variant = Variant(),
+    duration: float = paper.DURATION,
+    dt: float = DEFAULT_DT,
+    record_every: float = 1.0,
+    figures: bool = True,
+    progress: bool = True,
+    method: str = DEFAULT_METHOD,
+) -> dict:
+    """Run the example, write ``summary.json``, ``trajectories.npz`` and the figures to ``out``."""
+    scenario = variant.scenario()
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    traj = simulate(scenario, duration, dt=dt, record_every=record_every, progress=progress, method=method)
+    wall = time.perf_counter() - start
+    summary = summarize(scenario, traj, wall)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    np.savez_compressed(
+        out / "trajectories.npz",
+        t=traj.t,
+        q=traj.q,
+        u=traj.u,
+        v=traj.v,
+        qo=traj.qo,
+        V=traj.V,
+        goals=traj.goals,
+    )
+    if figures:
+        from lagav_env import figures as fig
+
+        fig.plot_fig3(traj, scenario.params.r, out / "fig3.png")
+        fig.plot_diagnostics(traj, scenario.params.r, scenario.params.column("mu"), out / "diagnostics.png")
+    return summary
