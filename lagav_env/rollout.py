@@ -64,7 +64,7 @@ def simulate(
             raise ValueError(f"{name} must be a finite positive number of seconds, got {value!r}")
     params = scenario.params
     ag = params.kernel
-    kernel_config(params, method)  # validates the method before the run
+    cfg = kernel_config(params, method)
     steps_per_record = max(1, round(record_every / dt))
     n_records = math.ceil(round(duration / dt) / steps_per_record)
     state = scenario.initial_state()
@@ -78,7 +78,7 @@ def simulate(
     interval_ratio = np.empty((T - 1, params.N))
 
     def record(k: int, time: float) -> None:
-        u, _, _, V[k], _ = evaluate(state.q, state.v, state.qo, ag, params.R, params.h)
+        u, _, _, V[k], _, _ = evaluate(state.q, state.v, state.qo, ag, cfg)
         rec["q"][k], rec["v"][k], rec["qo"][k] = state.q, state.v, state.qo
         rec["u"][k] = _saturate(u, ag.mu)
         rec["goals"][k] = scenario.goal(time)
@@ -91,7 +91,7 @@ def simulate(
         goal0 = scenario.goal(time)
         span = steps_per_record * dt
         goal_vel = (scenario.goal(time + span) - goal0) / span
-        run_steps(params, state, goal0, goal_vel, dt, steps_per_record, diagnostics, method)
+        run_steps(params, state, dt, steps_per_record, diagnostics, cfg, goal0, goal_vel)
         interval_min[k], interval_ratio[k] = diagnostics.close_window()
         time = (k + 1) * span
         if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):

@@ -51,8 +51,10 @@ METHODS = {
 }
 DEFAULT_METHOD = "imex"
 
-#: Swarm-wide settings the kernel reads.
-KernelConfig = namedtuple("KernelConfig", "R h deadlock_escape implicit_objective")
+#: Swarm-wide settings the kernel reads; ``mode`` is ``MODE_LAW`` or ``MODE_FORCE``.
+KernelConfig = namedtuple("KernelConfig", "R h r deadlock_escape implicit_objective mode")
+MODE_LAW = 0
+MODE_FORCE = 1
 
 
 @njit(cache=True)
@@ -98,66 +100,81 @@ def implicit_objective(kind, vp, q, v, qo, i, u, uo, mubar, alpha, beta, dt, acc
 
 # Slots of the run-level accumulator ``diag`` that :func:`advance` carries across calls.
 MIN_DIST, MIN_DIST_T, V_LAST, MAX_DV, MAX_DV_T = range(5)
+# Columns of the per-call, per-agent ``window``.
+NEAREST, MAX_RATIO, MAX_CLOSE = range(3)
 
 
 @njit(cache=True)
-def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, cfg, diag, counts, window):
+def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, counts, window):
     """Advance one swarm ``n_steps`` steps in place (see module docstring).
 
-    ``goal`` is the goal at ``t0`` and moves at ``goal_vel`` over the call; ``ag`` is a
-    :class:`lagav_env.params.KernelAgents`, ``cfg`` a :class:`KernelConfig`. Accumulators, updated
-    in place: ``diag`` (5,) for the whole run, slots ``MIN_DIST, MIN_DIST_T`` (smallest pair
-    distance and its time), ``V_LAST`` (V at the start of the last step, NaN before the first),
-    ``MAX_DV, MAX_DV_T`` (largest one-step increase of V and the time it started); ``counts`` (N, 2)
-    adds saturated steps and deadlock-escape steps; ``window`` (N + 1,) receives this call's
-    smallest pair distance and each agent's largest ``||u_i|| / mu_i`` (the caller resets it).
+    ``cfg`` (:class:`KernelConfig`) picks where the force comes from: ``MODE_LAW``, the paper's
+    law (3) with set-point ``qo`` progressing toward ``goal`` (the goal at ``t0``, moving at
+    ``goal_vel`` over the call); ``MODE_FORCE``, the external force ``u_ext`` (N, n) held over the
+    call (``qo`` and the goals are then unused). ``ag`` is a :class:`lagav_env.params.KernelAgents`.
+
+    Accumulators, updated in place: ``diag`` (5,) for the whole run, slots ``MIN_DIST, MIN_DIST_T``
+    (smallest pair distance and its time), ``V_LAST`` (V at the start of the last step, NaN before
+    the first), ``MAX_DV, MAX_DV_T`` (largest one-step increase of V and the time it started);
+    ``counts`` (N, 2) adds saturated steps and deadlock-escape steps; ``window`` (N, 3) keeps, per
+    agent, over this call's steps, its smallest distance to another agent (``NEAREST``), its largest
+    ``||u_i|| / mu_i`` before the actuator limit (``MAX_RATIO``) and the most agents inside its
+    avoidance region at once (``MAX_CLOSE``); the caller resets it.
     """
     N, n = q.shape
-    R, h = cfg.R, cfg.h
     uo = np.empty((N, n))
     ua = np.empty((N, n))
     u = np.empty((N, n))
+    nearest = np.empty(N)
+    close = np.empty(N, dtype=np.int64)
     acc = np.empty(n)
     g = np.empty(n)
     ui = np.empty(n)
     uoi = np.empty(n)
     scratch = np.empty((2, n))
+    law = cfg.mode == MODE_LAW
     t = t0
     for step in range(n_steps):
-        V, d_min = control_law(q, v, qo, ag, R, h, uo, ua, u)
+        V = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close)
         if V - diag[V_LAST] > diag[MAX_DV]:  # False while V_LAST is NaN
             diag[MAX_DV] = V - diag[V_LAST]
             diag[MAX_DV_T] = t - dt
         diag[V_LAST] = V
-        if d_min < diag[MIN_DIST]:
-            diag[MIN_DIST] = d_min
-            diag[MIN_DIST_T] = t
-        if d_min < window[0]:
-            window[0] = d_min
         tau = t + dt - t0
         for i in range(N):
+            if nearest[i] < diag[MIN_DIST]:
+                diag[MIN_DIST] = nearest[i]
+                diag[MIN_DIST_T] = t
+            window[i, NEAREST] = min(window[i, NEAREST], nearest[i])
+            window[i, MAX_CLOSE] = max(window[i, MAX_CLOSE], close[i])
             speed_sq = 0.0
-            uo_sq = 0.0
-            ua_sq = 0.0
-            uoa_sq = 0.0
             for k in range(n):
                 speed_sq += v[i, k] ** 2
-                uo_sq += uo[i, k] ** 2
-                ua_sq += ua[i, k] ** 2
-                uoa_sq += (uo[i, k] + ua[i, k]) ** 2
-                ui[k] = u[i, k]
-                uoi[k] = uo[i, k]
-            escape = cfg.deadlock_escape and near_deadlock(
-                math.sqrt(speed_sq), math.sqrt(uo_sq), math.sqrt(ua_sq), math.sqrt(uoa_sq),
-                ag.delta[i], ag.upsilon[i],
-            )  # fmt: skip
-            if cfg.implicit_objective:
-                implicit_objective(
-                    ag.kind[i], ag.vp, q, v, qo, i, ui, uoi, ag.mubar[i], ag.alpha[i], ag.beta[i], dt, acc, g
-                )
+            escape = False
+            if law:
+                uo_sq = 0.0
+                ua_sq = 0.0
+                uoa_sq = 0.0
+                for k in range(n):
+                    uo_sq += uo[i, k] ** 2
+                    ua_sq += ua[i, k] ** 2
+                    uoa_sq += (uo[i, k] + ua[i, k]) ** 2
+                    ui[k] = u[i, k]
+                    uoi[k] = uo[i, k]
+                escape = cfg.deadlock_escape and near_deadlock(
+                    math.sqrt(speed_sq), math.sqrt(uo_sq), math.sqrt(ua_sq), math.sqrt(uoa_sq),
+                    ag.delta[i], ag.upsilon[i],
+                )  # fmt: skip
+                if cfg.implicit_objective:
+                    implicit_objective(
+                        ag.kind[i], ag.vp, q, v, qo, i, ui, uoi, ag.mubar[i], ag.alpha[i], ag.beta[i],
+                        dt, acc, g,
+                    )  # fmt: skip
+            else:
+                for k in range(n):
+                    ui[k] = u_ext[i, k]
             ratio = _norm(ui) / ag.mu[i]
-            if ratio > window[1 + i]:
-                window[1 + i] = ratio
+            window[i, MAX_RATIO] = max(window[i, MAX_RATIO], ratio)
             if ratio > 1.0:
                 for k in range(n):
                     ui[k] /= ratio
@@ -166,6 +183,8 @@ def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, cfg, diag, counts, wi
             for k in range(n):
                 v[i, k] += dt * acc[k]
                 q[i, k] += dt * v[i, k]
+            if not law:
+                continue
             if escape:
                 if deadlock_rotate(q, qo, i, ag.kappa_o[i], dt, scratch) > 0.0:
                     counts[i, 1] += 1
@@ -180,35 +199,26 @@ def advance(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, cfg, diag, counts, wi
 
 
 @njit(cache=True)
-def advance_batch(q, v, qo, goal, goal_vel, t0, dt, n_steps, ag, cfg, diag, counts, window):
-    """:func:`advance` over a batch: every array gains a leading axis B (``ag`` is shared)."""
+def advance_batch(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, counts, window):
+    """:func:`advance` over a batch: every array gains a leading axis B (``ag``, ``cfg`` shared)."""
     for b in range(q.shape[0]):
         advance(
-            q[b],
-            v[b],
-            qo[b],
-            goal[b],
-            goal_vel[b],
-            t0,
-            dt,
-            n_steps,
-            ag,
-            cfg,
-            diag[b],
-            counts[b],
+            q[b], v[b], qo[b], goal[b], goal_vel[b], u_ext[b], t0, dt, n_steps, ag, cfg, diag[b], counts[b],
             window[b],
-        )
+        )  # fmt: skip
 
 
 @njit(cache=True)
-def evaluate(q, v, qo, ag, R, h):
-    """The law (3) and ``V`` (18) at one state: ``(u, uo, ua, V, min pair distance)``."""
+def evaluate(q, v, qo, ag, cfg):
+    """The law (3) and ``V`` (18) at one state: ``(u, uo, ua, V, nearest, close)`` (:func:`control_law`)."""
     N, n = q.shape
     uo = np.empty((N, n))
     ua = np.empty((N, n))
     u = np.empty((N, n))
-    V, d_min = control_law(q, v, qo, ag, R, h, uo, ua, u)
-    return u, uo, ua, V, d_min
+    nearest = np.empty(N)
+    close = np.empty(N, dtype=np.int64)
+    V = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close)
+    return u, uo, ua, V, nearest, close
 
 
 @dataclass
@@ -238,16 +248,17 @@ class Diagnostics:
         self.diag = np.array([np.inf, 0.0, np.nan, 0.0, 0.0])
         self.counts = np.zeros((self.N, 2), dtype=np.int64)
         self.ratio_max = np.zeros(self.N)
-        self.window = np.empty(self.N + 1)
+        self.window = np.empty((self.N, 3))
         self.reset_window()
 
     def reset_window(self) -> None:
-        self.window[0] = np.inf
-        self.window[1:] = 0.0
+        self.window[:, NEAREST] = np.inf
+        self.window[:, MAX_RATIO] = 0.0
+        self.window[:, MAX_CLOSE] = 0.0
 
     def close_window(self) -> tuple[float, np.ndarray]:
-        """Fold the last call's window into the run and return ``(min distance, max ratios)``."""
-        d, ratios = float(self.window[0]), self.window[1:].copy()
+        """Fold the last call's window into the run and return ``(min pair distance, max ratios)``."""
+        d, ratios = float(self.window[:, NEAREST].min()), self.window[:, MAX_RATIO].copy()
         np.maximum(self.ratio_max, ratios, out=self.ratio_max)
         self.reset_window()
         return d, ratios
@@ -283,26 +294,37 @@ class Diagnostics:
         return self.counts[:, 1].copy()
 
 
-def kernel_config(params: SwarmParams, method: str = DEFAULT_METHOD) -> KernelConfig:
-    """The kernel's swarm-wide settings for ``params`` and integration ``method`` (see :data:`METHODS`)."""
+def kernel_config(params: SwarmParams, method: str = DEFAULT_METHOD, mode: int = MODE_LAW) -> KernelConfig:
+    """The kernel's swarm-wide settings for ``params``, integration ``method`` (:data:`METHODS`), ``mode``."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
-    return KernelConfig(float(params.R), float(params.h), bool(params.deadlock_escape), method == "imex")
+    if mode not in (MODE_LAW, MODE_FORCE):
+        raise ValueError(f"mode must be MODE_LAW ({MODE_LAW}) or MODE_FORCE ({MODE_FORCE}), got {mode!r}")
+    R, h, r = float(params.R), float(params.h), float(params.r)
+    return KernelConfig(R, h, r, bool(params.deadlock_escape), method == "imex", mode)
 
 
 def run_steps(
     params: SwarmParams,
     state: SwarmState,
-    goal: np.ndarray,
-    goal_vel: np.ndarray,
     dt: float,
     n_steps: int,
     diagnostics: Diagnostics,
-    method: str = DEFAULT_METHOD,
+    cfg: KernelConfig,
+    goal: np.ndarray | None = None,
+    goal_vel: np.ndarray | None = None,
+    u_ext: np.ndarray | None = None,
 ) -> None:
-    """Advance ``state`` (in place, ``state.t`` too) by ``n_steps`` kernel steps of ``dt``."""
+    """Advance ``state`` (in place, ``state.t`` too) by ``n_steps`` kernel steps of ``dt``.
+
+    ``goal``/``goal_vel`` drive the set-points in ``MODE_LAW``; ``u_ext`` is the held force in
+    ``MODE_FORCE``. Missing ones are zero.
+    """
+    zeros = np.zeros_like(state.q)
     advance(
-        state.q, state.v, state.qo, goal, goal_vel, state.t, dt, n_steps, params.kernel,
-        kernel_config(params, method), diagnostics.diag, diagnostics.counts, diagnostics.window,
+        state.q, state.v, state.qo,
+        zeros if goal is None else goal, zeros if goal_vel is None else goal_vel,
+        zeros if u_ext is None else u_ext,
+        state.t, dt, n_steps, params.kernel, cfg, diagnostics.diag, diagnostics.counts, diagnostics.window,
     )  # fmt: skip
     state.t += n_steps * dt

@@ -22,7 +22,7 @@ import numpy as np
 from lagav_env.control.avoidance import avoidance_value
 from lagav_env.params import SwarmParams
 from lagav_env.scenario import Scenario, pair_distances
-from lagav_env.sim import evaluate
+from lagav_env.sim import evaluate, kernel_config
 
 
 @dataclass(frozen=True)
@@ -106,7 +106,7 @@ def kinetic_terms(params: SwarmParams, eta0: np.ndarray) -> np.ndarray:
 
 def lyapunov(params: SwarmParams, q: np.ndarray, v: np.ndarray, qo: np.ndarray) -> float:
     """``V`` of eq. (18) at one state, from the simulation kernel's own evaluation."""
-    return float(evaluate(q, v, qo, params.kernel, params.R, params.h)[3])
+    return float(evaluate(q, v, qo, params.kernel, kernel_config(params))[3])
 
 
 def certify(scenario: Scenario, eta0: np.ndarray | None = None) -> Certificate:

@@ -21,42 +21,48 @@ from lagav_env.vehicles import kinetic_energy
 
 
 @njit(cache=True)
-def avoidance_sum(q, R, h, grad_sum):
+def avoidance_sum(q, R, h, r, grad_sum, nearest, close):
     """``grad_sum[i] = sum_j dV^a_ij/dq_i`` (eq. 9 without ``-mubar``) over all pairs within R.
 
-    Returns ``(sum over pairs of V^a, smallest pair distance)``.
+    Also fills ``nearest[i]``, the distance from agent i to its nearest other agent, and
+    ``close[i]``, how many others are within ``r`` of it (inside its avoidance region).
+    Returns the sum of ``V^a`` over pairs (each pair once).
     """
     N, n = q.shape
     grad_sum[:] = 0.0
+    nearest[:] = math.inf
+    close[:] = 0
     pair_sum = 0.0
-    d_min = math.inf
     for i in range(N):
         for j in range(i + 1, N):
             d = 0.0
             for k in range(n):
                 d += (q[i, k] - q[j, k]) ** 2
             d = math.sqrt(d)
-            scale = avoidance_slope(d, R, h) / d if d > 0.0 else 0.0  # eq. (11)
-            if d < d_min:
-                d_min = d
+            nearest[i] = min(nearest[i], d)
+            nearest[j] = min(nearest[j], d)
+            if d <= r:
+                close[i] += 1
+                close[j] += 1
             if d < R:
                 pair_sum += avoidance_value(d, R, h)
+                scale = avoidance_slope(d, R, h) / d if d > 0.0 else 0.0  # eq. (11)
                 for k in range(n):
                     g = scale * (q[i, k] - q[j, k])
                     grad_sum[i, k] += g
                     grad_sum[j, k] -= g
-    return pair_sum, d_min
+    return pair_sum
 
 
 @njit(cache=True)
-def control_law(q, v, qo, ag, R, h, uo, ua, u):
-    """Eqs. (3), (4), (9) at one state; fills ``uo``, ``ua``, ``u`` (N, n).
+def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close):
+    """Eqs. (3), (4), (9) at one state; fills ``uo``, ``ua``, ``u`` (N, n), ``nearest``, ``close`` (N,).
 
-    ``ag`` is a :class:`lagav_env.params.KernelAgents`. Returns ``(V of eq. 18, min pair distance)``.
+    ``ag`` is a :class:`lagav_env.params.KernelAgents` and ``cfg`` a
+    :class:`lagav_env.sim.KernelConfig` (radii ``R, h, r``). Returns ``V`` of eq. (18).
     """
     N, n = q.shape
-    pair_sum, d_min = avoidance_sum(q, R, h, ua)
-    V = pair_sum
+    V = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)
     for i in range(N):
         d = 0.0
         for k in range(n):
@@ -69,4 +75,4 @@ def control_law(q, v, qo, ag, R, h, uo, ua, u):
             uo[i, k] = -ag.mubar[i] * scale * (q[i, k] - qo[i, k])
             ua[i, k] = -ag.mubar[i] * ua[i, k]
             u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * v[i, k]
-    return V, d_min
+    return V

@@ -107,13 +107,14 @@ def deadlock_direction(c, out):
     Returns ``||w||`` (0 only for ``c = 0``).
     """
     n = c.shape[0]
-    total = 0.0
-    for k in range(n):
-        total += c[k]
     for lead in range(n):
+        rest = 0.0
+        for k in range(n):
+            if k != lead:
+                rest += c[k]
         norm_sq = 0.0
         for k in range(n):
-            out[k] = -(total - c[lead]) if k == lead else c[lead]
+            out[k] = -rest if k == lead else c[lead]
             norm_sq += out[k] * out[k]
         if norm_sq > 0.0:
             return math.sqrt(norm_sq)

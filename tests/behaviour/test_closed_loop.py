@@ -122,14 +122,16 @@ def test_batch_kernel_matches_single_swarm():
     window = np.stack([Diagnostics(params.N).window for _ in range(B)])
     ag = params.kernel
     cfg = kernel_config(params)
-    advance_batch(q, v, qo, goal, np.zeros_like(goal), 0.0, 0.01, 500, ag, cfg, diag, counts, window)
+    zeros = np.zeros_like(goal)
+    advance_batch(q, v, qo, goal, zeros, zeros, 0.0, 0.01, 500, ag, cfg, diag, counts, window)
     for b, st in enumerate(states):
         diagnostics = Diagnostics(params.N)
-        run_steps(params, st, scenario.goals, np.zeros_like(goal[0]), 0.01, 500, diagnostics)
+        run_steps(params, st, 0.01, 500, diagnostics, cfg, scenario.goals)
         np.testing.assert_array_equal(q[b], st.q)
         np.testing.assert_array_equal(v[b], st.v)
         np.testing.assert_array_equal(qo[b], st.qo)
         np.testing.assert_array_equal(diag[b], diagnostics.diag)
+        np.testing.assert_array_equal(window[b], diagnostics.window)
 
 
 def test_moving_goal_keeps_V_non_increasing_and_stalls_once_caught_up():
@@ -175,8 +177,9 @@ def test_state_and_arguments_are_checked():
 def test_run_steps_advances_time():
     scenario = paper.section_vi()
     state: SwarmState = scenario.initial_state()
-    run_steps(scenario.params, state, scenario.goals, np.zeros_like(scenario.goals), 0.01, 10,
-              Diagnostics(12))  # fmt: skip
+    run_steps(
+        scenario.params, state, 0.01, 10, Diagnostics(12), kernel_config(scenario.params), scenario.goals
+    )
     assert state.t == pytest.approx(0.1)
 
 

@@ -19,6 +19,7 @@ from lagav_env.control.avoidance import avoidance_slope, avoidance_value
 from lagav_env.control.law import avoidance_sum, control_law
 from lagav_env.control.objective import objective_slope, objective_value
 from lagav_env.params import AgentParams, SwarmParams
+from lagav_env.sim import kernel_config
 from lagav_env.vehicles import DoubleIntegrator, TerrainVehicle
 
 
@@ -290,8 +291,13 @@ def _V_ref(params, q, v, qo):
 def _run_law(params, q, v, qo):
     N, n = q.shape
     uo, ua, u = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
-    V, dmin = control_law(q, v, qo, params.kernel, params.R, params.h, uo, ua, u)
-    return V, dmin, uo, ua, u
+    nearest, close = np.empty(N), np.empty(N, dtype=np.int64)
+    V = control_law(q, v, qo, params.kernel, kernel_config(params), uo, ua, u, nearest, close)
+    dist = np.linalg.norm(q[:, None] - q[None], axis=-1)
+    np.fill_diagonal(dist, np.inf)
+    np.testing.assert_allclose(nearest, dist.min(axis=1), rtol=1e-14)
+    np.testing.assert_array_equal(close, (dist <= params.r).sum(axis=1))
+    return V, nearest.min(), uo, ua, u
 
 
 @pytest.mark.parametrize(("n", "N", "seed"), [(2, 5, 10), (2, 7, 11), (3, 6, 12), (3, 4, 13)])
@@ -339,13 +345,25 @@ def test_control_law_pieces_exercised():
     assert seen == {"inner", "ramp", "outer"}
 
 
+def _avoidance_sum(q, grad, r=1.0):
+    """avoidance_sum, returning (pair sum, smallest pair distance) after checking nearest/close."""
+    N = q.shape[0]
+    nearest, close = np.empty(N), np.empty(N, dtype=np.int64)
+    pair_sum = avoidance_sum(q, R_SW, H_SW, r, grad, nearest, close)
+    dist = np.linalg.norm(q[:, None] - q[None], axis=-1)
+    np.fill_diagonal(dist, np.inf)
+    np.testing.assert_allclose(nearest, dist.min(axis=1), rtol=1e-14)
+    np.testing.assert_array_equal(close, (dist <= r).sum(axis=1))
+    return pair_sum, nearest.min()
+
+
 @settings(max_examples=30, deadline=None)
 @given(seed=seeds, N=st.integers(2, 8), n=st.sampled_from([2, 3]))
 def test_avoidance_sum(seed, N, n):
     rng = np.random.default_rng(seed)
     q = rng.uniform(-8, 8, (N, n))
     grad = np.full((N, n), 99.0)
-    pair_sum, dmin = avoidance_sum(q, R_SW, H_SW, grad)
+    pair_sum, dmin = _avoidance_sum(q, grad)
     dist = np.linalg.norm(q[:, None] - q[None], axis=-1)
     iu = np.triu_indices(N, 1)
     assert dmin == pytest.approx(dist[iu].min(), rel=1e-14)
@@ -364,13 +382,13 @@ def test_avoidance_sum(seed, N, n):
 
 def test_avoidance_sum_single_agent_and_far_apart():
     grad = np.full((1, 2), 5.0)
-    pair_sum, dmin = avoidance_sum(np.zeros((1, 2)), R_SW, H_SW, grad)
+    pair_sum, dmin = _avoidance_sum(np.zeros((1, 2)), grad)
     assert pair_sum == 0.0
     assert math.isinf(dmin)
     np.testing.assert_array_equal(grad, 0.0)
     q = np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 50.0]])
     grad = np.full((3, 2), 5.0)
-    pair_sum, dmin = avoidance_sum(q, R_SW, H_SW, grad)
+    pair_sum, dmin = _avoidance_sum(q, grad)
     assert pair_sum == 0.0
     assert dmin == pytest.approx(50.0)
     np.testing.assert_array_equal(grad, 0.0)
