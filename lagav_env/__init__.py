@@ -1,8 +1,28 @@
-"""lagav_env: a swarm of Lagrangian vehicles with limited actuation and bounded sensing."""
+"""lagav_env: a swarm of Lagrangian vehicles with limited actuation and bounded sensing.
 
+``lagav_env.parallel_env(scenario, **overrides)`` and ``lagav_env.env(...)`` build the PettingZoo
+environments; importing the package registers every scenario preset as ``lagav/<Name>-v0`` in
+PettingZoo's registry (parallel and AEC) and, as a centralized single-agent view, in Gymnasium's.
+"""
+
+from lagav_env.env import LagavParallelEnv, env, parallel_env
 from lagav_env.params import AgentParams, SwarmParams
+from lagav_env.registration import env_id, register_all
 from lagav_env.scenario import Scenario
 from lagav_env.vehicles import DoubleIntegrator, TerrainVehicle
 
-__all__ = ["AgentParams", "DoubleIntegrator", "Scenario", "SwarmParams", "TerrainVehicle"]
+__all__ = [
+    "AgentParams",
+    "DoubleIntegrator",
+    "LagavParallelEnv",
+    "Scenario",
+    "SwarmParams",
+    "TerrainVehicle",
+    "env",
+    "env_id",
+    "parallel_env",
+    "register_all",
+]
 __version__ = "0.1.0"
+
+register_all()

@@ -76,3 +76,37 @@ def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close):
             ua[i, k] = -ag.mubar[i] * ua[i, k]
             u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * v[i, k]
     return V
+
+
+@njit(cache=True)
+def local_law(goal, vel, qo_offset, nbr_pos, nbr_mask, ag, cfg, uo, ua, u):
+    """Eqs. (3), (4), (9) from what each agent senses: fills ``uo``, ``ua``, ``u`` (N, n).
+
+    Per agent i: ``goal[i] = q*_i - q_i``, ``vel[i] = q_i'``, ``qo_offset[i] = q^o_i - q*_i``,
+    ``nbr_pos[i, s] = q_j - q_i`` for the sensed neighbours (``nbr_mask[i, s] = 1``). The same sums
+    as :func:`control_law`, which sees absolute positions; they agree whenever every agent within
+    ``R`` fills a slot.
+    """
+    N, n = goal.shape
+    for i in range(N):
+        d = 0.0
+        for k in range(n):
+            d += (goal[i, k] + qo_offset[i, k]) ** 2  # q - q^o = -(goal + qo_offset)
+        d = math.sqrt(d)
+        scale = objective_slope(d, ag.alpha[i], ag.beta[i]) / d if d > 0.0 else 0.0  # eq. (8)
+        for k in range(n):
+            uo[i, k] = ag.mubar[i] * scale * (goal[i, k] + qo_offset[i, k])
+            ua[i, k] = 0.0
+        for s in range(nbr_mask.shape[1]):
+            if nbr_mask[i, s] == 0.0:
+                continue
+            dj = 0.0
+            for k in range(n):
+                dj += nbr_pos[i, s, k] ** 2
+            dj = math.sqrt(dj)
+            if dj < cfg.R:
+                scale = avoidance_slope(dj, cfg.R, cfg.h) / dj if dj > 0.0 else 0.0  # eq. (11)
+                for k in range(n):
+                    ua[i, k] += ag.mubar[i] * scale * nbr_pos[i, s, k]  # -mubar dV^a/dq_i
+        for k in range(n):
+            u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * vel[i, k]

@@ -1,0 +1,95 @@
+"""The paper's controller as a decentralized policy that reads only observations."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from lagav_env.control.law import local_law
+from lagav_env.control.setpoint import deadlock_rotate, near_deadlock, setpoint_step
+from lagav_env.env import LagavParallelEnv
+from lagav_env.sim import MODE_LAW, kernel_config
+
+
+class AnalyticPolicy:
+    """Eq. (3) with the set-point progression (6), (7) and the deadlock escape (22), per agent.
+
+    Agent i uses its own parameters (``mubar_i``, ``alpha_i``, ...) and its observation only:
+    goal offset, velocity and the sensed neighbours, read through the environment's named
+    layout. It keeps its set-point ``q^o_i`` relative to its goal, so goals must be static for
+    the set-point to be exact. The law is evaluated once per environment step and held (a
+    sampled-data controller, like the ``explicit`` method of the simulator); with one kernel
+    step per environment step it reproduces :func:`lagav_env.rollout.simulate` with
+    ``method="explicit"`` (``tests/behaviour/test_analytic_policy.py``).
+    """
+
+    def __init__(self, env: LagavParallelEnv):
+        params = env.scenario.params
+        self.env = env
+        self.ag = params.kernel
+        self.cfg = kernel_config(params, "explicit", MODE_LAW)
+        self.deadlock_escape = params.deadlock_escape
+        self.a = params.column("a")
+        self.b = params.column("b")
+        self.mu = params.column("mu")
+        self.dt = env.dt
+        self.fields = env.observation_layout()
+        self.K, self.n = env.K, env.n
+        self.qo_offset: np.ndarray | None = None
+
+    def reset(self, observations: Mapping[str, np.ndarray]) -> None:
+        """Start an episode: eq. (7), ``q^o - q* = a / (a + b) (q(0) - q*)``."""
+        goal = self._read(observations)["goal"]
+        self.qo_offset = -(self.a / (self.a + self.b))[:, None] * goal
+        self._last: tuple[np.ndarray, np.ndarray] | None = None
+
+    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if self.qo_offset is None:
+            self.reset(observations)
+        obs = self._read(observations)
+        goal, vel = obs["goal"], obs["velocity"]
+        if self._last is not None:
+            self._advance_setpoints(goal, *self._last)
+        N = goal.shape[0]
+        uo, ua, u = (np.empty((N, self.n)) for _ in range(3))
+        local_law(goal, vel, self.qo_offset, obs["neighbors_pos"], obs["neighbors_mask"], self.ag, self.cfg,
+                  uo, ua, u)  # fmt: skip
+        speed = np.linalg.norm(vel, axis=1)
+        uo_norm, ua_norm = np.linalg.norm(uo, axis=1), np.linalg.norm(ua, axis=1)
+        uoa_norm = np.linalg.norm(uo + ua, axis=1)
+        escape = np.array(
+            [
+                self.deadlock_escape
+                and near_deadlock(
+                    speed[i], uo_norm[i], ua_norm[i], uoa_norm[i], self.ag.delta[i], self.ag.upsilon[i]
+                )
+                for i in range(N)
+            ]
+        )
+        self._last = (speed**2, escape)
+        scale = self.mu[:, None] if self.env.action_mode == "unit" else 1.0
+        actions = (u / scale).astype(np.float32)
+        return {a: actions[i] for i, a in enumerate(self.env.possible_agents) if a in observations}
+
+    def _read(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        agents = self.env.possible_agents
+        if set(observations) != set(agents):
+            raise ValueError("AnalyticPolicy needs every agent's observation (agents stay until the end)")
+        flat = np.stack([np.asarray(observations[a], dtype=float) for a in agents])
+        return self.env.layout.unflatten(flat)
+
+    def _advance_setpoints(self, goal: np.ndarray, speed_sq: np.ndarray, escape: np.ndarray) -> None:
+        """Eq. (6) or (22) over the step just taken, in goal-relative coordinates (q* = 0)."""
+        q_rel = -goal
+        zero = np.zeros(self.n)
+        scratch = np.empty((2, self.n))
+        ag = self.ag
+        for i in range(goal.shape[0]):
+            if escape[i]:
+                deadlock_rotate(q_rel, self.qo_offset, i, ag.kappa_o[i], self.dt, scratch)
+            else:
+                setpoint_step(
+                    q_rel, self.qo_offset, i, zero, speed_sq[i], ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i],
+                    ag.kappa_o[i], ag.alpha[i], ag.beta[i], self.dt,
+                )  # fmt: skip

@@ -1,0 +1,458 @@
+"""The PettingZoo ``ParallelEnv`` shell around the simulation kernel."""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from lagav_env.scenario import Scenario
+from lagav_env.sensing import ObservationLayout, base_layout, sense_neighbors
+from lagav_env.sim import (
+    DEFAULT_DT,
+    MAX_CLOSE,
+    MODE_FORCE,
+    NEAREST,
+    Diagnostics,
+    SwarmState,
+    kernel_config,
+    run_steps,
+)
+
+#: Default reward weights (see the class docstring).
+REWARD_WEIGHTS = {"progress": 1.0, "arrival": 10.0, "collision": 10.0, "effort": 0.01}
+#: Environment options and their defaults; ``None`` takes the scenario preset's value.
+ENV_OPTIONS = {
+    "dt": None,
+    "substeps": None,
+    "max_cycles": None,
+    "action_mode": "unit",
+    "reward_weights": None,
+    "arrival_tolerance": 0.5,
+    "terminate_on_collision": False,
+    "obs_noise": 0.0,
+    "obs_dropout": 0.0,
+    "method": "imex",
+}
+
+
+class LagavParallelEnv(ParallelEnv):
+    """A swarm of Lagrangian vehicles with saturated forces and a bounded sensing radius.
+
+    ## Description
+
+    N vehicles (eq. 1 of the paper: double integrators or the configuration-dependent terrain
+    vehicle) move toward their goals. Each is driven by a force that the policy chooses, limited
+    to ``||u_i|| <= mu_i``, and senses only the agents within its sensing radius ``R``. Agents
+    closer than the avoidance radius ``r`` have collided. Without a shield nothing keeps them
+    apart but the policy; :func:`lagav_env.shield` (to come) adds the paper's guarantee.
+
+    ## Action Space
+
+    ``Box(-1, 1, (n,), float32)`` per agent, mapped to the force ``u_i = mu_i a`` if
+    ``||a|| <= 1`` and ``mu_i a / ||a||`` otherwise (norm saturation: the direction is kept; no
+    per-axis clipping). With ``action_mode="newton"`` the action is the force itself,
+    ``Box(-mu_i, mu_i, (n,))``, saturated the same way to ``||u_i|| <= mu_i``. The force is held
+    over the environment step ``dt`` and integrated in ``substeps`` kernel steps. Actions with
+    NaN or infinite entries, the wrong shape, a non-numeric dtype, missing or unknown agents are
+    rejected with a ``ValueError``. ``info[agent]["saturated"]`` says when the norm saturation bound.
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (size,), float32)`` per agent, laid out by :meth:`observation_layout`
+    (read it by name, never by index):
+
+    | field | shape | meaning |
+    |---|---|---|
+    | ``goal`` | (n,) | goal offset ``q*_i - q_i`` (m) |
+    | ``velocity`` | (n,) | ``q_i'`` (m/s) |
+    | ``neighbors_pos`` | (K, n) | ``q_j - q_i`` for the K nearest agents within R, nearest first (m) |
+    | ``neighbors_vel`` | (K, n) | ``q_j' - q_i'`` for the same agents (m/s) |
+    | ``neighbors_mask`` | (K,) | 1 for a filled slot, 0 for an empty one |
+
+    ``K = min(nbar_valid, N - 1)``: the valid packing bound (not the paper's eq. (15)) on how
+    many agents can be within R while all stay more than r apart. If a policy crowds more than K
+    into range, the nearest K are kept. Optional sensing imperfections (seeded): ``obs_noise``,
+    the standard deviation (m, m/s) of Gaussian noise on filled neighbour slots; ``obs_dropout``,
+    the probability that a filled slot is dropped (its mask and values set to 0).
+    ``state()`` is the global state ``[q, q', q*]`` of all agents, flattened, float32.
+
+    ## Rewards
+
+    Per agent and step, with the weights ``reward_weights`` (defaults in ``REWARD_WEIGHTS``):
+    ``progress * (d_prev - d) + arrival * [arrived this step] - collision * cost
+    - effort * (||u_i|| / mu_i)^2 * dt``, where ``d`` is the distance to the goal.
+
+    ## Costs
+
+    ``info[agent]["cost"]`` (Safety-Gymnasium style): the most other agents that were inside
+    agent i's avoidance region (closer than r) at any kernel step of this environment step.
+
+    ## Info
+
+    ``cost``; ``min_distance``, the smallest distance to any other agent over every kernel step
+    of this environment step (not just at its end); ``arrived`` (within ``arrival_tolerance`` of
+    the goal); ``saturated`` and ``control_ratio`` (largest ``||a||`` before saturation, in units
+    of mu); ``neighbors_in_range`` (may exceed K).
+
+    ## Starting State
+
+    The scenario preset's (``scenario=`` name, see :mod:`lagav_env.scenarios`, or a
+    :class:`lagav_env.scenario.Scenario`); random presets draw from the seed given to ``reset``.
+
+    ## Episode End
+
+    Truncation after ``max_cycles`` steps. Termination when every agent has arrived, or, with
+    ``terminate_on_collision=True``, at the first collision. Agents stay in the episode until it
+    ends (vectorising wrappers need a fixed agent set).
+
+    ## Arguments
+
+    ``scenario`` (preset name or Scenario), ``render_mode`` ("rgb_array", "human" or None),
+    ``dt`` (environment step, s), ``substeps`` (kernel steps per environment step; default: steps
+    of at most 0.01 s), ``max_cycles``, ``action_mode`` ("unit" or "newton"), ``reward_weights``
+    (a mapping with keys from ``REWARD_WEIGHTS``), ``arrival_tolerance`` (m),
+    ``terminate_on_collision``, ``obs_noise``, ``obs_dropout``, ``method`` ("imex" or "explicit",
+    the kernel's integration method), and any override the scenario preset accepts (``N``,
+    ``R``, ``r``, ``h``, ``mass``, ``mu``, ...). Unknown keys are rejected.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": "lagav_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+    }
+
+    def __init__(self, scenario: str | Scenario = "circle", render_mode: str | None = None, **kwargs: Any):
+        from lagav_env import scenarios
+
+        options = {k: kwargs.pop(k, default) for k, default in ENV_OPTIONS.items()}
+        if isinstance(scenario, Scenario):
+            if kwargs:
+                raise ValueError(f"scenario overrides {sorted(kwargs)} need a preset name, not a Scenario")
+            self._preset_name, self._overrides = None, {}
+            self._fixed = scenario
+            env_defaults = {"dt": scenarios.ENV_DT, "max_cycles": 500}
+        else:
+            if scenario not in scenarios.PRESETS:
+                raise ValueError(f"unknown scenario {scenario!r}; known: {sorted(scenarios.PRESETS)}")
+            preset = scenarios.PRESETS[scenario]
+            unknown = sorted(set(kwargs) - set(preset.defaults))
+            if unknown:
+                raise ValueError(
+                    f"unknown option(s) {unknown} for scenario {scenario!r}; environment options: "
+                    f"{sorted(ENV_OPTIONS)}; scenario overrides: {sorted(preset.defaults)}"
+                )
+            self._preset_name, self._overrides = scenario, dict(kwargs)
+            self._fixed = None
+            env_defaults = dict(preset.env_defaults)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+        self.dt = _positive("dt", options["dt"] if options["dt"] is not None else env_defaults["dt"])
+        substeps = (
+            options["substeps"] if options["substeps"] is not None else math.ceil(self.dt / DEFAULT_DT - 1e-9)
+        )
+        if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        self.substeps = int(substeps)
+        max_cycles = (
+            options["max_cycles"] if options["max_cycles"] is not None else env_defaults["max_cycles"]
+        )
+        if not (isinstance(max_cycles, (int, np.integer)) and max_cycles >= 1):
+            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
+        self.max_cycles = int(max_cycles)
+        if options["action_mode"] not in ("unit", "newton"):
+            raise ValueError(f"action_mode must be 'unit' or 'newton', got {options['action_mode']!r}")
+        self.action_mode = options["action_mode"]
+        weights = dict(REWARD_WEIGHTS)
+        for key, value in (options["reward_weights"] or {}).items():
+            if key not in REWARD_WEIGHTS:
+                raise ValueError(f"unknown reward weight {key!r}; known: {sorted(REWARD_WEIGHTS)}")
+            weights[key] = _finite(f"reward_weights[{key!r}]", value)
+        self.reward_weights = weights
+        self.arrival_tolerance = _positive("arrival_tolerance", options["arrival_tolerance"])
+        self.terminate_on_collision = bool(options["terminate_on_collision"])
+        self.obs_noise = _nonnegative("obs_noise", options["obs_noise"])
+        self.obs_dropout = _nonnegative("obs_dropout", options["obs_dropout"])
+        if self.obs_dropout >= 1:
+            raise ValueError(f"obs_dropout must lie in [0, 1), got {self.obs_dropout}")
+        self.method = options["method"]
+
+        self.np_random, self._seed = seeding.np_random(None)
+        self.scenario = self._build_scenario()
+        params = self.scenario.params
+        self._cfg = kernel_config(params, self.method, MODE_FORCE)
+        self.N, self.n, self.K = params.N, params.n, params.neighbor_slots
+        self.mu = params.column("mu")
+        self.possible_agents = [f"agent_{i}" for i in range(self.N)]
+        self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        self._layout = base_layout(self.n, self.K)
+        self._obs_space = spaces.Box(-np.inf, np.inf, (self._layout.size,), np.float32)
+        if self.action_mode == "unit":
+            self._act_spaces = {a: spaces.Box(-1.0, 1.0, (self.n,), np.float32) for a in self.possible_agents}
+        else:
+            self._act_spaces = {
+                a: spaces.Box(-float(self.mu[i]), float(self.mu[i]), (self.n,), np.float32)
+                for i, a in enumerate(self.possible_agents)
+            }
+        self.state_space = spaces.Box(-np.inf, np.inf, (3 * self.N * self.n,), np.float32)
+        self._state: SwarmState | None = None
+        self._renderer = None
+        self._warned_no_display = False
+
+    # -- spaces and layout ------------------------------------------------------------------------
+
+    @functools.cache  # noqa: B019 - one space object per agent, as PettingZoo expects
+    def observation_space(self, agent: str) -> spaces.Box:
+        self._index(agent)
+        return self._obs_space
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._act_spaces[self.possible_agents[self._index(agent)]]
+
+    def observation_layout(self, agent: str | None = None) -> dict[str, slice]:
+        """Field name -> slice of an agent's observation vector (the same for every agent)."""
+        if agent is not None:
+            self._index(agent)
+        return self._layout.slices()
+
+    @property
+    def layout(self) -> ObservationLayout:
+        """The :class:`ObservationLayout` of every agent's observation."""
+        return self._layout
+
+    # -- episode ------------------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: Mapping | None = None):
+        if seed is not None:
+            self.np_random, self._seed = seeding.np_random(seed)
+        self.scenario = self._build_scenario()
+        self._state = self.scenario.initial_state()
+        self._diag = Diagnostics(self.N)
+        self.agents = list(self.possible_agents)
+        self.num_steps = 0
+        self._goal_dist = self._goal_distances()
+        self._arrived = self._goal_dist <= self.arrival_tolerance
+        if self._renderer is not None:
+            self._renderer.reset()
+        observations = self._observe()
+        infos = {a: {} for a in self.agents}
+        return observations, infos
+
+    def step(self, actions: Mapping[str, Any]):
+        if self._state is None:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        u, requested = self._decode(actions)
+        self._diag.reset_window()
+        t = self._state.t
+        goals = self.scenario.goal(t)
+        goal_vel = (self.scenario.goal(t + self.dt) - goals) / self.dt if self.scenario.moving_goals else None
+        run_steps(self.scenario.params, self._state, self.dt / self.substeps, self.substeps, self._diag,
+                  self._cfg, goals, goal_vel, u)  # fmt: skip
+        if not (np.all(np.isfinite(self._state.q)) and np.all(np.isfinite(self._state.v))):
+            raise FloatingPointError(f"the state stopped being finite at t = {self._state.t} s")
+        self.num_steps += 1
+        window = self._diag.window
+        cost = window[:, MAX_CLOSE].astype(int)
+        dist = self._goal_distances()
+        arrived = dist <= self.arrival_tolerance
+        newly = arrived & ~self._arrived
+        self._arrived |= arrived
+        w = self.reward_weights
+        effort = (np.linalg.norm(u, axis=1) / self.mu) ** 2 * self.dt
+        reward = (
+            w["progress"] * (self._goal_dist - dist)
+            + w["arrival"] * newly
+            - w["collision"] * cost
+            - w["effort"] * effort
+        )
+        self._goal_dist = dist
+        collided = bool(np.any(cost > 0))
+        done = bool(np.all(self._arrived)) or (self.terminate_on_collision and collided)
+        truncate = self.num_steps >= self.max_cycles
+        observations = self._observe()
+        in_range = self._in_range
+        agents = self.agents
+        rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
+        terminations = {a: done for a in agents}
+        truncations = {a: truncate and not done for a in agents}
+        infos = {
+            a: {
+                "cost": int(cost[i]),
+                "min_distance": float(window[i, NEAREST]),
+                "arrived": bool(self._arrived[i]),
+                "saturated": bool(requested[i] > 1.0),
+                "control_ratio": float(requested[i]),
+                "neighbors_in_range": int(in_range[i]),
+            }
+            for i, a in enumerate(agents)
+        }
+        if done or truncate:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        if self._state is None:
+            raise RuntimeError("state() called before reset()")
+        goals = self.scenario.goal(self._state.t)
+        return np.concatenate([self._state.q.ravel(), self._state.v.ravel(), goals.ravel()]).astype(
+            np.float32
+        )
+
+    def render(self):
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._state is None:
+            raise RuntimeError("render() called before reset()")
+        if self._renderer is None:
+            from lagav_env.render import SwarmRenderer
+
+            params = self.scenario.params
+            self._renderer = SwarmRenderer(params.R, params.r, params.n)
+        collided = self._diag.window[:, MAX_CLOSE] > 0 if self.num_steps else None
+        frame = self._renderer.frame(
+            self._state.q, self.scenario.goal(self._state.t), self._state.t, collided
+        )
+        if self.render_mode == "human":
+            try:
+                self._renderer.show(frame)
+            except RuntimeError as err:  # no display: say so once, keep the episode running
+                if not self._warned_no_display:
+                    import gymnasium
+
+                    gymnasium.logger.warn(f"render_mode='human': {err}")
+                    self._warned_no_display = True
+            return None
+        return frame
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- internals ----------------------------------------------------------------------------------
+
+    def _build_scenario(self) -> Scenario:
+        if self._fixed is not None:
+            return self._fixed
+        from lagav_env import scenarios
+
+        return scenarios.make_scenario(self._preset_name, self.np_random, **self._overrides)
+
+    def _index(self, agent: str) -> int:
+        try:
+            return self.agent_name_mapping[agent]
+        except KeyError:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}") from None
+
+    def _goal_distances(self) -> np.ndarray:
+        return np.linalg.norm(self.scenario.goal(self._state.t) - self._state.q, axis=1)
+
+    def _decode(self, actions: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """Forces (N, n) from the action dict, and each agent's ``||u|| / mu`` before saturation."""
+        if not isinstance(actions, Mapping):
+            raise ValueError(
+                f"actions must be a mapping from agent name to action, got {type(actions).__name__}"
+            )
+        missing = sorted(set(self.agents) - set(actions), key=self._index)
+        unknown = sorted(set(actions) - set(self.agents))
+        if missing or unknown:
+            raise ValueError(
+                f"actions must name exactly the live agents; missing {missing}, unknown {unknown}"
+            )
+        raw = np.empty((self.N, self.n))
+        for agent, action in actions.items():
+            i = self._index(agent)
+            a = np.asarray(action)
+            if a.dtype.kind not in "fiu":
+                raise ValueError(f"action of {agent} must be numeric, got dtype {a.dtype}")
+            if a.shape != (self.n,):
+                raise ValueError(f"action of {agent} must have shape ({self.n},), got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"action of {agent} must be finite, got {a.tolist()}")
+            raw[i] = a
+        scale = self.mu[:, None] if self.action_mode == "unit" else 1.0
+        u = raw * scale
+        ratio = np.linalg.norm(u, axis=1) / self.mu
+        u /= np.maximum(ratio, 1.0)[:, None]
+        return u, ratio
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        q, v = self._state.q, self._state.v
+        rel_pos = np.empty((self.N, self.K, self.n))
+        rel_vel = np.empty((self.N, self.K, self.n))
+        mask = np.empty((self.N, self.K))
+        self._in_range = sense_neighbors(q, v, self.scenario.params.R, rel_pos, rel_vel, mask)
+        if self.obs_dropout > 0:
+            mask *= self.np_random.random(mask.shape) >= self.obs_dropout
+        if self.obs_noise > 0:
+            rel_pos += self.np_random.normal(0.0, self.obs_noise, rel_pos.shape)
+            rel_vel += self.np_random.normal(0.0, self.obs_noise, rel_vel.shape)
+        rel_pos *= mask[..., None]
+        rel_vel *= mask[..., None]
+        obs = self._layout.flatten(
+            {
+                "goal": self.scenario.goal(self._state.t) - q,
+                "velocity": v,
+                "neighbors_pos": rel_pos,
+                "neighbors_vel": rel_vel,
+                "neighbors_mask": mask,
+            }
+        )
+        return {a: obs[self.agent_name_mapping[a]] for a in self.agents}
+
+
+def _finite(name: str, value: Any) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+def _positive(name: str, value: Any) -> float:
+    value = _finite(name, value)
+    if value <= 0:
+        raise ValueError(f"{name} must be positive, got {value!r}")
+    return value
+
+
+def _nonnegative(name: str, value: Any) -> float:
+    value = _finite(name, value)
+    if value < 0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return value
+
+
+def parallel_env(scenario: str | Scenario = "circle", **kwargs: Any) -> LagavParallelEnv:
+    """The swarm as a PettingZoo ``ParallelEnv`` (see :class:`LagavParallelEnv`)."""
+    return LagavParallelEnv(scenario, **kwargs)
+
+
+def env(scenario: str | Scenario = "circle", **kwargs: Any):
+    """The swarm as a PettingZoo ``AECEnv`` (agents act in turn; see :class:`LagavParallelEnv`)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario, **kwargs))

@@ -1,0 +1,41 @@
+"""Registry ids: every scenario preset in PettingZoo's registry and, as a centralized view, Gymnasium's.
+
+``pettingzoo.make("parallel", "lagav/Circle-v0")``, ``pettingzoo.make("aec", "lagav/Circle-v0")``
+and ``gymnasium.make("lagav/Circle-v0")`` work right after ``import lagav_env``.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+import pettingzoo
+
+from lagav_env.scenarios import PRESETS
+
+NAMESPACE = "lagav"
+VERSION = 0
+
+
+def env_id(preset: str) -> str:
+    """The registry id of a preset, e.g. ``"circle"`` -> ``"lagav/Circle-v0"``."""
+    return f"{NAMESPACE}/{preset.replace('_', ' ').title().replace(' ', '')}-v{VERSION}"
+
+
+def register_all() -> list[str]:
+    """Register every preset (idempotent); returns the ids."""
+    ids = []
+    for name, preset in PRESETS.items():
+        id_ = env_id(name)
+        max_cycles = int(preset.env_defaults["max_cycles"])
+        kwargs = {"scenario": name}
+        if id_ not in pettingzoo.parallel_registry:
+            pettingzoo.register("parallel", id_, entry_point="lagav_env.env:parallel_env", kwargs=kwargs,
+                                max_cycles=max_cycles)  # fmt: skip
+        if id_ not in pettingzoo.aec_registry:
+            pettingzoo.register(
+                "aec", id_, entry_point="lagav_env.env:env", kwargs=kwargs, max_cycles=max_cycles
+            )
+        if id_ not in gymnasium.registry:
+            gymnasium.register(id_, entry_point="lagav_env.wrappers:CentralizedEnv", kwargs=kwargs,
+                               max_episode_steps=max_cycles)  # fmt: skip
+        ids.append(id_)
+    return ids

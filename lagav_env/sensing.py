@@ -1,0 +1,111 @@
+"""Limited sensing: the neighbours within the sensing radius, and the named observation layout.
+
+Agent i senses the agents in its detection region ``||q_i - q_j|| <= R`` (Section II-B): their
+positions and velocities relative to its own, nearest first, in ``K`` slots with a presence mask.
+``K = min(nbar_valid, N - 1)`` (:attr:`lagav_env.params.SwarmParams.neighbor_slots`): while every
+pair stays more than ``r`` apart, the valid packing bound says no more than that many agents fit
+within ``R``, so guaranteed modes lose nothing. Policies that let agents crowd closer than ``r``
+can bring more than ``K`` into range; then the nearest ``K`` are kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def sense_neighbors(q, v, R, rel_pos, rel_vel, mask):
+    """Fill ``rel_pos``, ``rel_vel`` (N, K, n) and ``mask`` (N, K) with each agent's nearest ``K``
+    neighbours within ``R`` (``q_j - q_i``, ``v_j - v_i``), nearest first; empty slots are zero.
+
+    Returns the number of agents within ``R`` of each agent, (N,), which may exceed ``K``.
+    """
+    N, n = q.shape
+    K = mask.shape[1]
+    rel_pos[:] = 0.0
+    rel_vel[:] = 0.0
+    mask[:] = 0.0
+    in_range = np.zeros(N, dtype=np.int64)
+    dist = np.empty(N)
+    for i in range(N):
+        for j in range(N):
+            d = 0.0
+            for k in range(n):
+                d += (q[j, k] - q[i, k]) ** 2
+            dist[j] = np.sqrt(d) if j != i else np.inf
+        order = np.argsort(dist)
+        for slot in range(min(K, N - 1)):
+            j = order[slot]
+            if dist[j] > R:
+                break
+            mask[i, slot] = 1.0
+            for k in range(n):
+                rel_pos[i, slot, k] = q[j, k] - q[i, k]
+                rel_vel[i, slot, k] = v[j, k] - v[i, k]
+        for j in range(N):
+            if dist[j] <= R:
+                in_range[i] += 1
+    return in_range
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Names the fields of one agent's flat observation vector.
+
+    ``fields`` maps a field name to its shape; the vector is their concatenation in order.
+    Read observations through :meth:`slices` or :meth:`unflatten`, never by raw index.
+    """
+
+    fields: tuple[tuple[str, tuple[int, ...]], ...]
+
+    @property
+    def size(self) -> int:
+        return int(sum(np.prod(shape) for _, shape in self.fields))
+
+    def slices(self) -> dict[str, slice]:
+        """Field name -> slice of the flat vector."""
+        out, start = {}, 0
+        for name, shape in self.fields:
+            stop = start + int(np.prod(shape))
+            out[name] = slice(start, stop)
+            start = stop
+        return out
+
+    def unflatten(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Field name -> array of the field's shape (views of ``obs``; batched ``(..., size)`` works too)."""
+        obs = np.asarray(obs)
+        if obs.shape[-1] != self.size:
+            raise ValueError(f"observation has {obs.shape[-1]} entries, the layout has {self.size}")
+        lead = obs.shape[:-1]
+        return {name: obs[..., s].reshape(*lead, *shape) for (name, shape), s in
+                zip(self.fields, self.slices().values(), strict=True)}  # fmt: skip
+
+    def flatten(self, parts: Mapping[str, np.ndarray], out: np.ndarray | None = None) -> np.ndarray:
+        """Concatenate ``parts`` (field name -> array of shape ``(..., *field shape)``) in layout order."""
+        missing = [name for name, _ in self.fields if name not in parts]
+        if missing:
+            raise ValueError(f"missing observation fields {missing}")
+        first = np.asarray(parts[self.fields[0][0]])
+        lead = first.shape[: first.ndim - len(self.fields[0][1])]
+        if out is None:
+            out = np.empty((*lead, self.size), dtype=np.float32)
+        for (name, shape), s in zip(self.fields, self.slices().values(), strict=True):
+            out[..., s] = np.asarray(parts[name]).reshape(*lead, int(np.prod(shape)))
+        return out
+
+
+def base_layout(n: int, K: int) -> ObservationLayout:
+    """The fields every mode has: ``goal`` (q*_i - q_i), ``velocity``, and the K neighbour slots."""
+    return ObservationLayout(
+        (
+            ("goal", (n,)),
+            ("velocity", (n,)),
+            ("neighbors_pos", (K, n)),
+            ("neighbors_vel", (K, n)),
+            ("neighbors_mask", (K,)),
+        )
+    )
