@@ -84,6 +84,48 @@ def _certify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _override(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"overrides are KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value  # a plain string, e.g. packing=valid
+
+
+def _video(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    import lagav_env
+    from lagav_env.baselines import AnalyticPolicy
+    from lagav_env.render import write_video
+
+    env = lagav_env.parallel_env(args.scenario, render_mode="rgb_array", **dict(args.set))
+    obs, _ = env.reset(seed=args.seed)
+    if args.policy == "analytic":
+        policy = AnalyticPolicy(env)
+        policy.reset(obs)
+    else:
+        rng = np.random.default_rng(args.seed)
+
+        def policy(observations):
+            return {a: rng.uniform(-1, 1, env.n).astype(np.float32) for a in observations}
+
+    frames = [env.render()]
+    every = max(1, args.every)
+    step = 0
+    while env.agents and (args.steps is None or step < args.steps):
+        obs, _, _, _, _ = env.step(policy(obs))
+        step += 1
+        if step % every == 0:
+            frames.append(env.render())
+    path = write_video(frames, args.out, fps=args.fps)
+    env.close()
+    print(f"wrote {path}: {len(frames)} frames of {step} steps ({step * env.dt:g} s)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lagav", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -105,6 +147,22 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_variant(rep)
     rep.set_defaults(func=_reproduce)
+
+    vid = sub.add_parser("video", help="write a GIF (or MP4) of one episode of an environment preset")
+    vid.add_argument("--scenario", default="circle", help="preset name (default circle)")
+    vid.add_argument("--policy", choices=("analytic", "random"), default="analytic")
+    vid.add_argument("--out", default="out/episode.gif", help="output file, .gif or .mp4")
+    vid.add_argument("--seed", type=int, default=0)
+    vid.add_argument(
+        "--steps", type=int, default=None, help="stop after this many steps (default: episode end)"
+    )
+    vid.add_argument("--every", type=int, default=2, help="keep every k-th frame (default 2)")
+    vid.add_argument("--fps", type=int, default=20)
+    vid.add_argument(
+        "--set", type=_override, action="append", default=[], metavar="KEY=VALUE",
+        help="scenario override or environment option, e.g. --set N=8 --set mu=5000 (repeatable)",
+    )  # fmt: skip
+    vid.set_defaults(func=_video)
 
     cer = sub.add_parser("certify", help="evaluate Prop. 4.3's certificate for the Section VI example")
     cer.add_argument("--json", action="store_true", help="print the report as JSON")

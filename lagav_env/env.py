@@ -382,15 +382,15 @@ class LagavParallelEnv(ParallelEnv):
             )
         raw = np.empty((self.N, self.n))
         for agent, action in actions.items():
-            i = self._index(agent)
             a = np.asarray(action)
             if a.dtype.kind not in "fiu":
                 raise ValueError(f"action of {agent} must be numeric, got dtype {a.dtype}")
             if a.shape != (self.n,):
                 raise ValueError(f"action of {agent} must have shape ({self.n},), got {a.shape}")
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"action of {agent} must be finite, got {a.tolist()}")
-            raw[i] = a
+            raw[self.agent_name_mapping[agent]] = a
+        if not np.isfinite(raw).all():
+            bad = self.possible_agents[int(np.argwhere(~np.isfinite(raw))[0, 0])]
+            raise ValueError(f"action of {bad} must be finite, got {actions[bad]!r}")
         scale = self.mu[:, None] if self.action_mode == "unit" else 1.0
         u = raw * scale
         ratio = np.linalg.norm(u, axis=1) / self.mu

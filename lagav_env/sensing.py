@@ -10,8 +10,10 @@ can bring more than ``K`` into range; then the nearest ``K`` are kept.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -62,18 +64,22 @@ class ObservationLayout:
 
     fields: tuple[tuple[str, tuple[int, ...]], ...]
 
+    @cached_property
+    def _spans(self) -> tuple[tuple[str, tuple[int, ...], slice], ...]:
+        spans, start = [], 0
+        for name, shape in self.fields:
+            stop = start + math.prod(shape)
+            spans.append((name, shape, slice(start, stop)))
+            start = stop
+        return tuple(spans)
+
     @property
     def size(self) -> int:
-        return int(sum(np.prod(shape) for _, shape in self.fields))
+        return self._spans[-1][2].stop if self.fields else 0
 
     def slices(self) -> dict[str, slice]:
         """Field name -> slice of the flat vector."""
-        out, start = {}, 0
-        for name, shape in self.fields:
-            stop = start + int(np.prod(shape))
-            out[name] = slice(start, stop)
-            start = stop
-        return out
+        return {name: s for name, _, s in self._spans}
 
     def unflatten(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Field name -> array of the field's shape (views of ``obs``; batched ``(..., size)`` works too)."""
@@ -81,8 +87,7 @@ class ObservationLayout:
         if obs.shape[-1] != self.size:
             raise ValueError(f"observation has {obs.shape[-1]} entries, the layout has {self.size}")
         lead = obs.shape[:-1]
-        return {name: obs[..., s].reshape(*lead, *shape) for (name, shape), s in
-                zip(self.fields, self.slices().values(), strict=True)}  # fmt: skip
+        return {name: obs[..., s].reshape(*lead, *shape) for name, shape, s in self._spans}
 
     def flatten(self, parts: Mapping[str, np.ndarray], out: np.ndarray | None = None) -> np.ndarray:
         """Concatenate ``parts`` (field name -> array of shape ``(..., *field shape)``) in layout order."""
@@ -93,8 +98,8 @@ class ObservationLayout:
         lead = first.shape[: first.ndim - len(self.fields[0][1])]
         if out is None:
             out = np.empty((*lead, self.size), dtype=np.float32)
-        for (name, shape), s in zip(self.fields, self.slices().values(), strict=True):
-            out[..., s] = np.asarray(parts[name]).reshape(*lead, int(np.prod(shape)))
+        for name, _, s in self._spans:
+            out[..., s] = np.asarray(parts[name]).reshape(*lead, s.stop - s.start)
         return out
 
 
