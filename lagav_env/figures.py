@@ -356,7 +356,8 @@ def plot_diagnostics(
     top = float(positive.max()) if positive.size else 1.0
     if positive.size and (top < 0.2 or top / float(positive.min()) > 100.0):
         ax_u.set_yscale("log")
-        ax_u.set_ylim(float(positive.min()) / 2, max(2.0, top * 2))
+        # an agent at rest has ratio ~1e-160; six decades below the top are enough to read
+        ax_u.set_ylim(max(float(positive.min()) / 2, top * 1e-6), max(2.0, top * 2))
     else:
         ax_u.set_ylim(0.0, max(1.1, top * 1.08))
     ax_u.set_ylabel(r"max $\|u_i\| / \mu_i$")
