@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -86,20 +85,23 @@ class LagavParallelEnv(ParallelEnv):
     ## Rewards
 
     Per agent and step, with the weights ``reward_weights`` (defaults in ``REWARD_WEIGHTS``):
-    ``progress * (d_prev - d) + arrival * [arrived this step] - collision * cost
-    - effort * (||u_i|| / mu_i)^2 * dt``, where ``d`` is the distance to the goal.
+    ``progress * (d_prev - d) + arrival * [first arrival this step] - collision * cost
+    - effort * (||u_i|| / mu_i)^2 * dt``, where ``d`` is the distance to the goal; the arrival bonus
+    is paid once per episode and agent.
 
     ## Costs
 
     ``info[agent]["cost"]`` (Safety-Gymnasium style): the most other agents that were inside
-    agent i's avoidance region (closer than r) at any kernel step of this environment step.
+    agent i's avoidance region (within r) at once, over the kernel steps of this environment step
+    (the states after each kernel step; the state the step starts from belongs to the step before).
 
     ## Info
 
-    ``cost``; ``min_distance``, the smallest distance to any other agent over every kernel step
-    of this environment step (not just at its end); ``arrived`` (within ``arrival_tolerance`` of
-    the goal); ``saturated`` and ``control_ratio`` (largest ``||a||`` before saturation, in units
-    of mu); ``neighbors_in_range`` (may exceed K).
+    ``cost``; ``min_distance``, the smallest distance to any other agent over the states of
+    every kernel step of this environment step, its end included (not just at its end);
+    ``arrived`` (now within ``arrival_tolerance`` of the goal); ``saturated`` and
+    ``control_ratio`` (the action's norm before saturation, in units of mu);
+    ``neighbors_in_range`` (may exceed K).
 
     ## Starting State
 
@@ -108,7 +110,8 @@ class LagavParallelEnv(ParallelEnv):
 
     ## Episode End
 
-    Truncation after ``max_cycles`` steps. Termination when every agent has arrived, or, with
+    Truncation after ``max_cycles`` steps. Termination when every agent is within
+    ``arrival_tolerance`` of its goal at the same time, or, with
     ``terminate_on_collision=True``, at the first collision. Agents stay in the episode until it
     ends (vectorising wrappers need a fixed agent set).
 
@@ -163,25 +166,36 @@ class LagavParallelEnv(ParallelEnv):
         substeps = (
             options["substeps"] if options["substeps"] is not None else math.ceil(self.dt / DEFAULT_DT - 1e-9)
         )
-        if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+        if not (isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool) and substeps >= 1):
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
         self.substeps = int(substeps)
         max_cycles = (
             options["max_cycles"] if options["max_cycles"] is not None else env_defaults["max_cycles"]
         )
-        if not (isinstance(max_cycles, (int, np.integer)) and max_cycles >= 1):
+        if not (
+            isinstance(max_cycles, (int, np.integer)) and not isinstance(max_cycles, bool) and max_cycles >= 1
+        ):
             raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
         self.max_cycles = int(max_cycles)
         if options["action_mode"] not in ("unit", "newton"):
             raise ValueError(f"action_mode must be 'unit' or 'newton', got {options['action_mode']!r}")
         self.action_mode = options["action_mode"]
         weights = dict(REWARD_WEIGHTS)
-        for key, value in (options["reward_weights"] or {}).items():
+        given = options["reward_weights"] if options["reward_weights"] is not None else {}
+        if not isinstance(given, Mapping):
+            raise ValueError(
+                f"reward_weights must be a mapping with keys from {sorted(REWARD_WEIGHTS)}, got {given!r}"
+            )
+        for key, value in given.items():
             if key not in REWARD_WEIGHTS:
                 raise ValueError(f"unknown reward weight {key!r}; known: {sorted(REWARD_WEIGHTS)}")
             weights[key] = _finite(f"reward_weights[{key!r}]", value)
         self.reward_weights = weights
         self.arrival_tolerance = _positive("arrival_tolerance", options["arrival_tolerance"])
+        if not isinstance(options["terminate_on_collision"], (bool, np.bool_)):
+            raise ValueError(
+                f"terminate_on_collision must be True or False, got {options['terminate_on_collision']!r}"
+            )
         self.terminate_on_collision = bool(options["terminate_on_collision"])
         self.obs_noise = _nonnegative("obs_noise", options["obs_noise"])
         self.obs_dropout = _nonnegative("obs_dropout", options["obs_dropout"])
@@ -214,13 +228,13 @@ class LagavParallelEnv(ParallelEnv):
 
     # -- spaces and layout ------------------------------------------------------------------------
 
-    @functools.cache  # noqa: B019 - one space object per agent, as PettingZoo expects
     def observation_space(self, agent: str) -> spaces.Box:
+        """The same space object on every call (all agents share one)."""
         self._index(agent)
         return self._obs_space
 
-    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
+        """The same space object on every call."""
         return self._act_spaces[self.possible_agents[self._index(agent)]]
 
     def observation_layout(self, agent: str | None = None) -> dict[str, slice]:
@@ -245,7 +259,7 @@ class LagavParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self.num_steps = 0
         self._goal_dist = self._goal_distances()
-        self._arrived = self._goal_dist <= self.arrival_tolerance
+        self._reached = self._goal_dist <= self.arrival_tolerance  # ever within tolerance (for the bonus)
         if self._renderer is not None:
             self._renderer.reset()
         observations = self._observe()
@@ -271,8 +285,8 @@ class LagavParallelEnv(ParallelEnv):
         cost = window[:, MAX_CLOSE].astype(int)
         dist = self._goal_distances()
         arrived = dist <= self.arrival_tolerance
-        newly = arrived & ~self._arrived
-        self._arrived |= arrived
+        newly = arrived & ~self._reached
+        self._reached |= arrived
         w = self.reward_weights
         effort = (np.linalg.norm(u, axis=1) / self.mu) ** 2 * self.dt
         reward = (
@@ -283,7 +297,7 @@ class LagavParallelEnv(ParallelEnv):
         )
         self._goal_dist = dist
         collided = bool(np.any(cost > 0))
-        done = bool(np.all(self._arrived)) or (self.terminate_on_collision and collided)
+        done = bool(np.all(arrived)) or (self.terminate_on_collision and collided)
         truncate = self.num_steps >= self.max_cycles
         observations = self._observe()
         in_range = self._in_range
@@ -295,7 +309,7 @@ class LagavParallelEnv(ParallelEnv):
             a: {
                 "cost": int(cost[i]),
                 "min_distance": float(window[i, NEAREST]),
-                "arrived": bool(self._arrived[i]),
+                "arrived": bool(arrived[i]),
                 "saturated": bool(requested[i] > 1.0),
                 "control_ratio": float(requested[i]),
                 "neighbors_in_range": int(in_range[i]),
@@ -375,7 +389,7 @@ class LagavParallelEnv(ParallelEnv):
                 f"actions must be a mapping from agent name to action, got {type(actions).__name__}"
             )
         missing = sorted(set(self.agents) - set(actions), key=self._index)
-        unknown = sorted(set(actions) - set(self.agents))
+        unknown = sorted(set(actions) - set(self.agents), key=repr)
         if missing or unknown:
             raise ValueError(
                 f"actions must name exactly the live agents; missing {missing}, unknown {unknown}"

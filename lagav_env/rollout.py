@@ -77,14 +77,15 @@ def simulate(
     interval_min = np.empty(T - 1)
     interval_ratio = np.empty((T - 1, params.N))
 
-    def record(k: int, time: float) -> None:
-        u, _, _, V[k], _, _ = evaluate(state.q, state.v, state.qo, ag, cfg)
+    def record(k: int, time: float) -> np.ndarray:
+        u, _, _, V[k], nearest, _ = evaluate(state.q, state.v, state.qo, ag, cfg)
         rec["q"][k], rec["v"][k], rec["qo"][k] = state.q, state.v, state.qo
         rec["u"][k] = _saturate(u, ag.mu)
         rec["goals"][k] = scenario.goal(time)
         t[k] = time
+        return nearest
 
-    record(0, 0.0)
+    diagnostics.note_state(record(0, 0.0), 0.0)
     bar = _progress(n_records, progress)
     time = 0.0
     for k in range(n_records):

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from lagav_env.control.law import control_law
+from lagav_env.control.law import avoidance_sum, control_law
 from lagav_env.control.objective import objective_slope
 from lagav_env.control.setpoint import deadlock_rotate, near_deadlock, setpoint_step
 from lagav_env.params import SwarmParams
@@ -117,9 +117,11 @@ def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, cou
     (smallest pair distance and its time), ``V_LAST`` (V at the start of the last step, NaN before
     the first), ``MAX_DV, MAX_DV_T`` (largest one-step increase of V and the time it started);
     ``counts`` (N, 2) adds saturated steps and deadlock-escape steps; ``window`` (N, 3) keeps, per
-    agent, over this call's steps, its smallest distance to another agent (``NEAREST``), its largest
-    ``||u_i|| / mu_i`` before the actuator limit (``MAX_RATIO``) and the most agents inside its
-    avoidance region at once (``MAX_CLOSE``); the caller resets it.
+    agent, over the states the call moves through (every step's end, ``t0 < t <= t0 + n dt``), its
+    smallest distance to another agent (``NEAREST``) and the most agents inside its avoidance
+    region at once (``MAX_CLOSE``), and over its steps, its largest ``||u_i|| / mu_i`` before the
+    actuator limit (``MAX_RATIO``); the caller resets it. The distances of the state the call starts
+    from are not counted (see :meth:`Diagnostics.note_state` for a run's initial state).
     """
     N, n = q.shape
     uo = np.empty((N, n))
@@ -140,13 +142,10 @@ def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, cou
             diag[MAX_DV] = V - diag[V_LAST]
             diag[MAX_DV_T] = t - dt
         diag[V_LAST] = V
+        if step > 0:  # the call's first state closed the previous call (or is the run's start)
+            _note_distances(nearest, close, t, diag, window)
         tau = t + dt - t0
         for i in range(N):
-            if nearest[i] < diag[MIN_DIST]:
-                diag[MIN_DIST] = nearest[i]
-                diag[MIN_DIST_T] = t
-            window[i, NEAREST] = min(window[i, NEAREST], nearest[i])
-            window[i, MAX_CLOSE] = max(window[i, MAX_CLOSE], close[i])
             speed_sq = 0.0
             for k in range(n):
                 speed_sq += v[i, k] ** 2
@@ -196,6 +195,19 @@ def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, cou
                     ag.alpha[i], ag.beta[i], dt,
                 )  # fmt: skip
         t = t0 + (step + 1) * dt
+    avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)  # the state the call ends in
+    _note_distances(nearest, close, t, diag, window)
+
+
+@njit(cache=True)
+def _note_distances(nearest, close, t, diag, window):
+    """Fold one state's per-agent nearest distances and close counts (at time t) into the accumulators."""
+    for i in range(nearest.shape[0]):
+        if nearest[i] < diag[MIN_DIST]:
+            diag[MIN_DIST] = nearest[i]
+            diag[MIN_DIST_T] = t
+        window[i, NEAREST] = min(window[i, NEAREST], nearest[i])
+        window[i, MAX_CLOSE] = max(window[i, MAX_CLOSE], close[i])
 
 
 @njit(cache=True)
@@ -250,6 +262,12 @@ class Diagnostics:
         self.ratio_max = np.zeros(self.N)
         self.window = np.empty((self.N, 3))
         self.reset_window()
+
+    def note_state(self, nearest: np.ndarray, t: float) -> None:
+        """Count a state that no call of :func:`advance` moves into, such as a run's start."""
+        k = int(np.argmin(nearest))
+        if nearest[k] < self.diag[MIN_DIST]:
+            self.diag[MIN_DIST], self.diag[MIN_DIST_T] = nearest[k], t
 
     def reset_window(self) -> None:
         self.window[:, NEAREST] = np.inf
