@@ -17,14 +17,21 @@ class AnalyticPolicy:
 
     Agent i uses its own parameters (``mubar_i``, ``alpha_i``, ...) and its observation only:
     goal offset, velocity and the sensed neighbours, read through the environment's named
-    layout. It keeps its set-point ``q^o_i`` relative to its goal, so goals must be static for
-    the set-point to be exact. The law is evaluated once per environment step and held (a
-    sampled-data controller, like the ``explicit`` method of the simulator); with one kernel
+    layout. It keeps its set-point ``q^o_i`` relative to its goal, so it refuses scenarios with
+    moving goals. It starts a new episode by itself when the environment has just been reset.
+    The law is evaluated once per environment step and held (a sampled-data controller, like
+    the ``explicit`` method of the simulator); with one kernel
     step per environment step it reproduces :func:`lagav_env.rollout.simulate` with
     ``method="explicit"`` (``tests/behaviour/test_analytic_policy.py``).
     """
 
     def __init__(self, env: LagavParallelEnv):
+        if env.scenario.moving_goals:
+            raise ValueError(
+                f"AnalyticPolicy keeps each set-point relative to a static goal; scenario "
+                f"{env.scenario.name!r} moves its goals, which would carry the set-points along without "
+                "the rate limit of eq. (6)"
+            )
         params = env.scenario.params
         self.env = env
         self.ag = params.kernel
@@ -45,7 +52,7 @@ class AnalyticPolicy:
         self._last: tuple[np.ndarray, np.ndarray] | None = None
 
     def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        if self.qo_offset is None:
+        if self.qo_offset is None or self.env.num_steps == 0:  # a new episode
             self.reset(observations)
         obs = self._read(observations)
         goal, vel = obs["goal"], obs["velocity"]

@@ -60,7 +60,7 @@ class LagavParallelEnv(ParallelEnv):
     ``Box(-mu_i, mu_i, (n,))``, saturated the same way to ``||u_i|| <= mu_i``. The force is held
     over the environment step ``dt`` and integrated in ``substeps`` kernel steps. Actions with
     NaN or infinite entries, the wrong shape, a non-numeric dtype, missing or unknown agents are
-    rejected with a ``ValueError``. ``info[agent]["saturated"]`` says when the norm saturation bound.
+    rejected with a ``ValueError``. ``info[agent]["saturated"]`` says when the norm saturation binds.
 
     ## Observation Space
 
@@ -273,11 +273,8 @@ class LagavParallelEnv(ParallelEnv):
             raise RuntimeError("step() called on a finished episode; call reset() first")
         u, requested = self._decode(actions)
         self._diag.reset_window()
-        t = self._state.t
-        goals = self.scenario.goal(t)
-        goal_vel = (self.scenario.goal(t + self.dt) - goals) / self.dt if self.scenario.moving_goals else None
         run_steps(self.scenario.params, self._state, self.dt / self.substeps, self.substeps, self._diag,
-                  self._cfg, goals, goal_vel, u)  # fmt: skip
+                  self._cfg, u_ext=u)  # fmt: skip
         if not (np.all(np.isfinite(self._state.q)) and np.all(np.isfinite(self._state.v))):
             raise FloatingPointError(f"the state stopped being finite at t = {self._state.t} s")
         self.num_steps += 1
@@ -288,7 +285,7 @@ class LagavParallelEnv(ParallelEnv):
         newly = arrived & ~self._reached
         self._reached |= arrived
         w = self.reward_weights
-        effort = (np.linalg.norm(u, axis=1) / self.mu) ** 2 * self.dt
+        effort = np.minimum(requested, 1.0) ** 2 * self.dt
         reward = (
             w["progress"] * (self._goal_dist - dist)
             + w["arrival"] * newly
@@ -383,7 +380,7 @@ class LagavParallelEnv(ParallelEnv):
         return np.linalg.norm(self.scenario.goal(self._state.t) - self._state.q, axis=1)
 
     def _decode(self, actions: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        """Forces (N, n) from the action dict, and each agent's ``||u|| / mu`` before saturation."""
+        """Forces (N, n) from the action dict, before the actuator limit, and each ``||u|| / mu``."""
         if not isinstance(actions, Mapping):
             raise ValueError(
                 f"actions must be a mapping from agent name to action, got {type(actions).__name__}"
@@ -405,11 +402,8 @@ class LagavParallelEnv(ParallelEnv):
         if not np.isfinite(raw).all():
             bad = self.possible_agents[int(np.argwhere(~np.isfinite(raw))[0, 0])]
             raise ValueError(f"action of {bad} must be finite, got {actions[bad]!r}")
-        scale = self.mu[:, None] if self.action_mode == "unit" else 1.0
-        u = raw * scale
-        ratio = np.linalg.norm(u, axis=1) / self.mu
-        u /= np.maximum(ratio, 1.0)[:, None]
-        return u, ratio
+        u = raw * self.mu[:, None] if self.action_mode == "unit" else raw
+        return u, np.linalg.norm(u, axis=1) / self.mu  # the kernel applies the norm saturation
 
     def _observe(self) -> dict[str, np.ndarray]:
         q, v = self._state.q, self._state.v

@@ -28,6 +28,8 @@ KernelAgents = namedtuple(
 
 
 def _finite(name: str, value: float) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
     value = float(value)
     if not math.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value!r}")
@@ -82,10 +84,12 @@ class AgentParams:
         if not isinstance(self.vehicle, Vehicle):
             raise TypeError(f"vehicle must be a lagav_env.vehicles.Vehicle, got {self.vehicle!r}")
         for name in ("mu", "kappa", "alpha", "beta", "b", "kappa_o", "delta", "upsilon"):
-            _positive(name, getattr(self, name))
-        if _finite("a", self.a) < 0:
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+        object.__setattr__(self, "a", _finite("a", self.a))
+        object.__setattr__(self, "eps_setpoint", _finite("eps_setpoint", self.eps_setpoint))
+        if self.a < 0:
             raise ValueError(f"a must be >= 0 (eq. 7), got {self.a!r}")
-        if not 0 < _finite("eps_setpoint", self.eps_setpoint) < 1:
+        if not 0 < self.eps_setpoint < 1:
             raise ValueError(f"eps_setpoint must lie in (0, 1) (eq. 6), got {self.eps_setpoint!r}")
         veh = self.vehicle
         kappa_min = veh.gamma * veh.lam_hi / veh.lam_lo
@@ -145,17 +149,21 @@ class SwarmParams:
         object.__setattr__(self, "agents", tuple(self.agents))
         if len(self.agents) < 1:
             raise ValueError("agents must hold at least one AgentParams")
+        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < 2:
+            raise ValueError(f"n must be an integer >= 2, got {self.n!r}")
+        if not isinstance(self.deadlock_escape, (bool, np.bool_)):
+            raise ValueError(f"deadlock_escape must be True or False, got {self.deadlock_escape!r}")
         for i, agent in enumerate(self.agents):
             if not isinstance(agent, AgentParams):
                 raise TypeError(f"agents[{i}] must be an AgentParams, got {agent!r}")
             veh_n = getattr(agent.vehicle, "n", self.n)
             if veh_n != self.n:
                 raise ValueError(f"agents[{i}].vehicle has dimension {veh_n}, the swarm has n = {self.n}")
-        if not isinstance(self.n, (int, np.integer)) or self.n < 2:
-            raise ValueError(f"n must be an integer >= 2, got {self.n!r}")
         r = _positive("r", self.r)
         R = _finite("R", self.R)
         h = _finite("h", self.h)
+        for name, value in (("r", r), ("R", R), ("h", h)):
+            object.__setattr__(self, name, value)
         if not R > r:
             raise ValueError(f"the sensing radius R must exceed the avoidance radius r = {r}, got R = {R}")
         if not r <= h < R:

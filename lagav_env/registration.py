@@ -35,7 +35,8 @@ def register_all() -> list[str]:
                 "aec", id_, entry_point="lagav_env.env:env", kwargs=kwargs, max_cycles=max_cycles
             )
         if id_ not in gymnasium.registry:
-            gymnasium.register(id_, entry_point="lagav_env.wrappers:CentralizedEnv", kwargs=kwargs,
-                               max_episode_steps=max_cycles)  # fmt: skip
+            # no max_episode_steps: the environment truncates itself at its own max_cycles, which
+            # a user may override; a TimeLimit fixed at the preset's value would cut it short
+            gymnasium.register(id_, entry_point="lagav_env.wrappers:CentralizedEnv", kwargs=kwargs)
         ids.append(id_)
     return ids

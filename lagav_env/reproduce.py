@@ -95,6 +95,7 @@ def summarize(scenario: Scenario, traj: Trajectory, wall_seconds: float) -> dict
         "V0": float(traj.V[0]),
         "V_final": float(traj.V[-1]),
         "max_lyapunov_increase": d.max_lyapunov_increase,
+        "max_lyapunov_increase_time": d.max_lyapunov_increase_time,
         "distance_to_goal": {f"{t:g}": traj.distance_to_goal(t).tolist() for t in report_times},
         "arrival_tolerance": ARRIVAL_TOLERANCE,
         "arrival_time": arrival_times(traj),

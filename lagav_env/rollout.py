@@ -15,10 +15,12 @@ from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD, Diagnostics, evaluate, ker
 class Trajectory:
     """A recorded run. Arrays are sampled every ``record_every`` seconds, ``T`` samples.
 
-    ``q, v, qo, u`` have shape ``(T, N, n)`` (``u`` is the law (3) at the sample, after the actuator
-    limit); ``V`` (T,) is eq. (18). ``interval_min_distance`` (T - 1,) and ``interval_max_ratio``
-    (T - 1, N) are the smallest pair distance and the largest ``||u_i|| / mu_i`` over *every step*
-    between consecutive samples. ``diagnostics`` holds the whole-run extremes.
+    ``q, v, qo, u`` have shape ``(T, N, n)`` (``u`` is the law (3) evaluated at the sample, after
+    the actuator limit; with ``method="imex"`` the force applied in the step differs from it by the
+    implicit objective term); ``V`` (T,) is eq. (18). ``interval_min_distance`` (T - 1,) and
+    ``interval_max_ratio`` (T - 1, N) are the smallest pair distance and the largest
+    ``||u_i|| / mu_i`` over *every step* between consecutive samples. ``diagnostics`` holds the
+    whole-run extremes.
     """
 
     t: np.ndarray
@@ -56,8 +58,9 @@ def simulate(
 ) -> Trajectory:
     """Integrate ``scenario`` for ``duration`` seconds with step ``dt``, recording every ``record_every``.
 
-    ``record_every`` is rounded to a whole number of steps. Raises ``FloatingPointError`` if the
-    state stops being finite.
+    ``duration`` and ``record_every`` are rounded to whole numbers of steps; the last recording
+    interval is shorter when they do not divide. Raises ``FloatingPointError`` if the state stops
+    being finite.
     """
     for name, value in (("duration", duration), ("dt", dt), ("record_every", record_every)):
         if not (math.isfinite(value) and value > 0):
@@ -66,7 +69,8 @@ def simulate(
     ag = params.kernel
     cfg = kernel_config(params, method)
     steps_per_record = max(1, round(record_every / dt))
-    n_records = math.ceil(round(duration / dt) / steps_per_record)
+    total_steps = max(1, round(duration / dt))
+    n_records = math.ceil(total_steps / steps_per_record)  # the last interval may be shorter
     state = scenario.initial_state()
     diagnostics = Diagnostics(params.N)
     T = n_records + 1
@@ -89,12 +93,13 @@ def simulate(
     bar = _progress(n_records, progress)
     time = 0.0
     for k in range(n_records):
+        steps = min(steps_per_record, total_steps - k * steps_per_record)
         goal0 = scenario.goal(time)
-        span = steps_per_record * dt
+        span = steps * dt
         goal_vel = (scenario.goal(time + span) - goal0) / span
-        run_steps(params, state, dt, steps_per_record, diagnostics, cfg, goal0, goal_vel)
+        run_steps(params, state, dt, steps, diagnostics, cfg, goal0, goal_vel)
         interval_min[k], interval_ratio[k] = diagnostics.close_window()
-        time = (k + 1) * span
+        time = (k * steps_per_record + steps) * dt
         if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
             raise FloatingPointError(f"the state stopped being finite before t = {time} s")
         record(k + 1, time)

@@ -15,13 +15,14 @@ GoalPath = Callable[[float], np.ndarray]
 
 
 def check_array(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """``value`` as a float64 array of exactly ``shape`` with finite entries, or a ValueError."""
-    arr = np.asarray(value, dtype=float)
+    """A read-only float64 copy of ``value``, of exactly ``shape`` with finite entries, or a ValueError."""
+    arr = np.array(value, dtype=float)
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0].tolist()
         raise ValueError(f"{name} must be finite; entry {bad} is {arr[tuple(bad)]}")
+    arr.setflags(write=False)
     return arr
 
 

@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from lagav_env.control.law import avoidance_sum, control_law
-from lagav_env.control.objective import objective_slope
+from lagav_env.control.objective import objective_scale
 from lagav_env.control.setpoint import deadlock_rotate, near_deadlock, setpoint_step
 from lagav_env.params import SwarmParams
 from lagav_env.vehicles import acceleration, mass_times
@@ -89,7 +89,7 @@ def implicit_objective(kind, vp, q, v, qo, i, u, uo, mubar, alpha, beta, dt, acc
             acc[k] = -acc[k] / (dt * dt)
     else:
         d = _norm(z)
-        scale = -mubar * objective_slope(d, alpha, beta) / d
+        scale = -mubar * objective_scale(d, alpha, beta)
         for k in range(n):
             acc[k] = scale * z[k]
     for k in range(n):
@@ -137,11 +137,14 @@ def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, cou
     law = cfg.mode == MODE_LAW
     t = t0
     for step in range(n_steps):
-        V = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close)
-        if V - diag[V_LAST] > diag[MAX_DV]:  # False while V_LAST is NaN
-            diag[MAX_DV] = V - diag[V_LAST]
-            diag[MAX_DV_T] = t - dt
-        diag[V_LAST] = V
+        if law:
+            V = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close)
+            if V - diag[V_LAST] > diag[MAX_DV]:  # False while V_LAST is NaN
+                diag[MAX_DV] = V - diag[V_LAST]
+                diag[MAX_DV_T] = t - dt
+            diag[V_LAST] = V
+        else:  # only the distances: V of eq. (18) says nothing about an external force
+            avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)
         if step > 0:  # the call's first state closed the previous call (or is the run's start)
             _note_distances(nearest, close, t, diag, window)
         tau = t + dt - t0

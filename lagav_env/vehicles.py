@@ -123,6 +123,8 @@ def acceleration(kind, vp, q, v, i, u, out):
 
 
 def _check_positive(name: str, value: float) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
     value = float(value)
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be a finite positive number, got {value!r}")
@@ -189,7 +191,7 @@ class DoubleIntegrator(Vehicle):
     kind = DOUBLE_INTEGRATOR
 
     def __post_init__(self) -> None:
-        _check_positive("mass", self.mass)
+        object.__setattr__(self, "mass", _check_positive("mass", self.mass))
 
     @property
     def params(self) -> np.ndarray:
@@ -223,9 +225,8 @@ class TerrainVehicle(Vehicle):
     kind = TERRAIN
 
     def __post_init__(self) -> None:
-        _check_positive("mass", self.mass)
-        _check_positive("amplitude", self.amplitude)
-        _check_positive("wavenumber", self.wavenumber)
+        for name in ("mass", "amplitude", "wavenumber"):
+            object.__setattr__(self, name, _check_positive(name, getattr(self, name)))
         if not isinstance(self.n, (int, np.integer)) or self.n < 1:
             raise ValueError(f"n must be a positive integer, got {self.n!r}")
 

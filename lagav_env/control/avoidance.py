@@ -43,13 +43,19 @@ def avoidance_slope(d, R, h):
 
 
 @njit(cache=True)
+def avoidance_scale(d, R, h):
+    """Eq. (11) as ``dV^a/dq_i = avoidance_scale(d) * (q_i - q_j)``: ``s(d) / d``, 0 at ``d = 0``."""
+    return avoidance_slope(d, R, h) / d if d > 0.0 else 0.0
+
+
+@njit(cache=True)
 def avoidance_gradient(qi, qj, R, h, out):
     """Eq. (11): ``out = dV^a_ij/dq_i = s(d) (q_i - q_j) / d``; returns ``d`` (0 gradient at d = 0)."""
     d = 0.0
     for k in range(qi.shape[0]):
         d += (qi[k] - qj[k]) ** 2
     d = math.sqrt(d)
-    scale = avoidance_slope(d, R, h) / d if d > 0.0 else 0.0
+    scale = avoidance_scale(d, R, h)
     for k in range(qi.shape[0]):
         out[k] = scale * (qi[k] - qj[k])
     return d

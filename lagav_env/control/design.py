@@ -67,7 +67,12 @@ class Certificate:
 
     @property
     def collision_free(self) -> bool:
-        barrier = (self.eq17.holds and self.premises["initial separation >= R"]) or self.sharp.holds
+        eq17 = (
+            self.eq17.holds
+            and self.premises["initial separation >= R"]
+            and self.premises["initial speeds <= eta0"]
+        )
+        barrier = eq17 or self.sharp.holds
         return barrier and self.actuation_bounded
 
     def as_dict(self) -> dict:
@@ -178,13 +183,19 @@ def size_alpha(scenario: Scenario, form: str = "eq17", margin: float = 0.1) -> f
         return lyapunov(s.params, st.q, st.v, st.qo)
 
     lo, hi = 0.0, 1.0
-    if V0(1e-12) >= budget:
+    floor = V0(1e-12)
+    if floor >= budget:
         raise ValueError(
             f"no alpha > 0 satisfies the sharp certificate: V(0) without the objective is "
-            f"{V0(1e-12):.4f} against the budget {budget:.4f}"
+            f"{floor:.4f} against the budget {budget:.4f}"
         )
     while V0(hi) < budget:
         lo, hi = hi, 2 * hi
+        if hi > 1e9:  # V^o -> beta d as alpha grows: the objective alone cannot use up the budget
+            raise ValueError(
+                f"every alpha satisfies the sharp certificate (V(0) < {budget:.4f} as alpha -> inf): "
+                "the agents start too close to their set-points for alpha to matter; choose alpha freely"
+            )
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if V0(mid) < budget else (lo, mid)

@@ -15,8 +15,8 @@ import math
 
 from numba import njit
 
-from lagav_env.control.avoidance import avoidance_slope, avoidance_value
-from lagav_env.control.objective import objective_slope, objective_value
+from lagav_env.control.avoidance import avoidance_scale, avoidance_value
+from lagav_env.control.objective import objective_scale, objective_value
 from lagav_env.vehicles import kinetic_energy
 
 
@@ -46,7 +46,7 @@ def avoidance_sum(q, R, h, r, grad_sum, nearest, close):
                 close[j] += 1
             if d < R:
                 pair_sum += avoidance_value(d, R, h)
-                scale = avoidance_slope(d, R, h) / d if d > 0.0 else 0.0  # eq. (11)
+                scale = avoidance_scale(d, R, h)  # eq. (11)
                 for k in range(n):
                     g = scale * (q[i, k] - q[j, k])
                     grad_sum[i, k] += g
@@ -68,7 +68,7 @@ def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close):
         for k in range(n):
             d += (q[i, k] - qo[i, k]) ** 2
         d = math.sqrt(d)
-        scale = objective_slope(d, ag.alpha[i], ag.beta[i]) / d if d > 0.0 else 0.0  # eq. (8)
+        scale = objective_scale(d, ag.alpha[i], ag.beta[i])  # eq. (8)
         V += objective_value(d, ag.alpha[i], ag.beta[i])
         V += kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
         for k in range(n):
@@ -93,7 +93,7 @@ def local_law(goal, vel, qo_offset, nbr_pos, nbr_mask, ag, cfg, uo, ua, u):
         for k in range(n):
             d += (goal[i, k] + qo_offset[i, k]) ** 2  # q - q^o = -(goal + qo_offset)
         d = math.sqrt(d)
-        scale = objective_slope(d, ag.alpha[i], ag.beta[i]) / d if d > 0.0 else 0.0  # eq. (8)
+        scale = objective_scale(d, ag.alpha[i], ag.beta[i])  # eq. (8)
         for k in range(n):
             uo[i, k] = ag.mubar[i] * scale * (goal[i, k] + qo_offset[i, k])
             ua[i, k] = 0.0
@@ -105,7 +105,7 @@ def local_law(goal, vel, qo_offset, nbr_pos, nbr_mask, ag, cfg, uo, ua, u):
                 dj += nbr_pos[i, s, k] ** 2
             dj = math.sqrt(dj)
             if dj < cfg.R:
-                scale = avoidance_slope(dj, cfg.R, cfg.h) / dj if dj > 0.0 else 0.0  # eq. (11)
+                scale = avoidance_scale(dj, cfg.R, cfg.h)  # eq. (11)
                 for k in range(n):
                     ua[i, k] += ag.mubar[i] * scale * nbr_pos[i, s, k]  # -mubar dV^a/dq_i
         for k in range(n):

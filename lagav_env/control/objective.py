@@ -33,13 +33,19 @@ def objective_slope(d, alpha, beta):
 
 
 @njit(cache=True)
+def objective_scale(d, alpha, beta):
+    """Eq. (8) as ``dV^o/dq = objective_scale(d) * (q - q^o)``: ``slope(d) / d``, 0 at ``d = 0``."""
+    return objective_slope(d, alpha, beta) / d if d > 0.0 else 0.0
+
+
+@njit(cache=True)
 def objective_gradient(q, qo, alpha, beta, out):
     """Eq. (8): ``out = dV^o/dq`` at ``q`` with set-point ``qo`` (0 at ``q = qo``); returns ``d``."""
     d = 0.0
     for k in range(q.shape[0]):
         d += (q[k] - qo[k]) ** 2
     d = math.sqrt(d)
-    scale = objective_slope(d, alpha, beta) / d if d > 0.0 else 0.0
+    scale = objective_scale(d, alpha, beta)
     for k in range(q.shape[0]):
         out[k] = scale * (q[k] - qo[k])
     return d

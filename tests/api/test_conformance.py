@@ -171,7 +171,9 @@ def test_check_env_unwrapped(env_id):
 @pytest.mark.parametrize("env_id", IDS)
 def test_check_env_wrapped_with_rendering(env_id, headless):
     env = gymnasium.make(env_id, render_mode="rgb_array")
-    assert env.spec.max_episode_steps == PRESETS[env.unwrapped.par.scenario.name].env_defaults["max_cycles"]
+    # the environment truncates itself at its own max_cycles (no TimeLimit that could disagree)
+    assert env.spec.max_episode_steps is None
+    assert env.unwrapped.par.max_cycles == PRESETS[env.unwrapped.par.scenario.name].env_defaults["max_cycles"]
     check_env(env)
     check_env(env.unwrapped)
 
@@ -215,7 +217,7 @@ for name in sorted(lagav_env.scenarios.PRESETS):
         obs, info = env.reset(seed=0)
         obs, rew, term, trunc, info = env.step(env.action_space.sample())
         out[id_] = [type(env.unwrapped).__name__, env.unwrapped.par.scenario.name,
-                    env.spec.max_episode_steps, obs.shape[0], bool(term or trunc)]
+                    env.unwrapped.par.max_cycles, obs.shape[0], bool(term or trunc)]
     else:
         env = pettingzoo.make(kind, id_)
         env.reset(seed=0)
@@ -250,6 +252,14 @@ def test_make_works_right_after_import_in_a_fresh_interpreter(kind):
             assert cls == "LagavParallelEnv"
             assert size == lagav_env.parallel_env(name).N
             assert flag is True
+
+
+def test_gymnasium_max_cycles_override_is_the_episode_length():
+    env = gymnasium.make(lagav_env.env_id("circle"), max_cycles=7)
+    env.reset(seed=0)
+    for step in range(1, 8):
+        _, _, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape, np.float32))
+        assert truncated == (step == 7) and not terminated
 
 
 def test_make_passes_overrides_and_max_cycles():

@@ -206,3 +206,8 @@ def test_explicit_objective_pumps_energy_where_the_agent_crosses_its_setpoint():
     assert explicit.diagnostics.max_lyapunov_increase > 0.05
     assert np.linalg.norm(explicit.v, axis=-1).max() > 20.0
     assert explicit.distance_to_goal(100.0)[0] < 0.1
+
+
+def test_duration_is_not_rounded_up_to_the_recording_interval():
+    traj = simulate(paper.section_vi(), 10.0, record_every=3.0)
+    np.testing.assert_allclose(traj.t, [0.0, 3.0, 6.0, 9.0, 10.0])

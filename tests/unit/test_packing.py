@@ -199,7 +199,7 @@ def test_table_one_nbar_paper_is_six():
     assert isinstance(nbar_paper(6, 4, 2), int)
 
 
-def test_valid_bound_for_table_one_is_thirteen():
+def test_valid_bound_for_table_one_is_twelve():
     assert nbar_valid(6, 4, 2) == 12
     assert isinstance(nbar_valid(6, 4, 2), int)
 
