@@ -3,12 +3,15 @@
 ``lagav_env.parallel_env(scenario, **overrides)`` and ``lagav_env.env(...)`` build the PettingZoo
 environments; importing the package registers every scenario preset as ``lagav/<Name>-v0`` in
 PettingZoo's registry (parallel and AEC) and, as a centralized single-agent view, in Gymnasium's.
+``lagav_env.shield(env, mode)`` wraps an environment so that learned policies keep the collision
+guarantee (:mod:`lagav_env.shield`).
 """
 
 from lagav_env.env import LagavParallelEnv, env, parallel_env
 from lagav_env.params import AgentParams, SwarmParams
 from lagav_env.registration import env_id, register_all
 from lagav_env.scenario import Scenario
+from lagav_env.shield import ShieldedEnv, shield
 from lagav_env.vehicles import DoubleIntegrator, TerrainVehicle
 
 __all__ = [
@@ -16,12 +19,14 @@ __all__ = [
     "DoubleIntegrator",
     "LagavParallelEnv",
     "Scenario",
+    "ShieldedEnv",
     "SwarmParams",
     "TerrainVehicle",
     "env",
     "env_id",
     "parallel_env",
     "register_all",
+    "shield",
 ]
 __version__ = "0.1.0"
 

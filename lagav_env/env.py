@@ -16,6 +16,7 @@ from lagav_env.sensing import ObservationLayout, base_layout, sense_neighbors
 from lagav_env.sim import (
     DEFAULT_DT,
     MAX_CLOSE,
+    MAX_RATIO,
     MODE_FORCE,
     NEAREST,
     Diagnostics,
@@ -50,7 +51,7 @@ class LagavParallelEnv(ParallelEnv):
     vehicle) move toward their goals. Each is driven by a force that the policy chooses, limited
     to ``||u_i|| <= mu_i``, and senses only the agents within its sensing radius ``R``. Agents
     closer than the avoidance radius ``r`` have collided. Without a shield nothing keeps them
-    apart but the policy; :func:`lagav_env.shield` (to come) adds the paper's guarantee.
+    apart but the policy; :func:`lagav_env.shield` adds the paper's guarantee.
 
     ## Action Space
 
@@ -99,8 +100,9 @@ class LagavParallelEnv(ParallelEnv):
 
     ``cost``; ``min_distance``, the smallest distance to any other agent over the states of
     every kernel step of this environment step, its end included (not just at its end);
-    ``arrived`` (now within ``arrival_tolerance`` of the goal); ``saturated`` and
-    ``control_ratio`` (the action's norm before saturation, in units of mu);
+    ``arrived`` (now within ``arrival_tolerance`` of the goal); ``control_ratio`` (the force's
+    norm before the actuator limit, in units of mu, the largest over the kernel steps: here the
+    action's norm, under a shield the force it applied) and ``saturated`` (``control_ratio > 1``);
     ``neighbors_in_range`` (may exceed K).
 
     ## Starting State
@@ -209,6 +211,9 @@ class LagavParallelEnv(ParallelEnv):
         self._cfg = kernel_config(params, self.method, MODE_FORCE)
         self.N, self.n, self.K = params.N, params.n, params.neighbor_slots
         self.mu = params.column("mu")
+        #: No shield; newtons per unit of action, per agent (the action is the whole force).
+        self.shield_mode: str | None = None
+        self.force_scale = self.mu.copy() if self.action_mode == "unit" else np.ones(self.N)
         self.possible_agents = [f"agent_{i}" for i in range(self.N)]
         self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
@@ -267,18 +272,24 @@ class LagavParallelEnv(ParallelEnv):
         return observations, infos
 
     def step(self, actions: Mapping[str, Any]):
-        if self._state is None:
-            raise RuntimeError("step() called before reset(); call reset() first")
-        if not self.agents:
-            raise RuntimeError("step() called on a finished episode; call reset() first")
-        u, requested = self._decode(actions)
+        raw = self._stack_actions(actions)
+        u = raw * self.mu[:, None] if self.action_mode == "unit" else raw
+        self._advance(self._cfg, u_ext=u)  # the kernel applies the norm saturation
+        return self._conclude()
+
+    def _advance(self, cfg, **inputs: np.ndarray) -> None:
+        """One environment step of the kernel in ``cfg``'s mode (``inputs``: see :func:`run_steps`)."""
         self._diag.reset_window()
         run_steps(self.scenario.params, self._state, self.dt / self.substeps, self.substeps, self._diag,
-                  self._cfg, u_ext=u)  # fmt: skip
+                  cfg, **inputs)  # fmt: skip
         if not (np.all(np.isfinite(self._state.q)) and np.all(np.isfinite(self._state.v))):
             raise FloatingPointError(f"the state stopped being finite at t = {self._state.t} s")
         self.num_steps += 1
+
+    def _conclude(self):
+        """Observations, rewards, terminations, truncations and infos of the step just advanced."""
         window = self._diag.window
+        requested = window[:, MAX_RATIO]  # ||u_i|| / mu_i before the actuator limit, max over substeps
         cost = window[:, MAX_CLOSE].astype(int)
         dist = self._goal_distances()
         arrived = dist <= self.arrival_tolerance
@@ -379,8 +390,12 @@ class LagavParallelEnv(ParallelEnv):
     def _goal_distances(self) -> np.ndarray:
         return np.linalg.norm(self.scenario.goal(self._state.t) - self._state.q, axis=1)
 
-    def _decode(self, actions: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        """Forces (N, n) from the action dict, before the actuator limit, and each ``||u|| / mu``."""
+    def _stack_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+        """The live episode's action dict as an (N, n) array, every entry checked (see Action Space)."""
+        if self._state is None:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
         if not isinstance(actions, Mapping):
             raise ValueError(
                 f"actions must be a mapping from agent name to action, got {type(actions).__name__}"
@@ -402,8 +417,7 @@ class LagavParallelEnv(ParallelEnv):
         if not np.isfinite(raw).all():
             bad = self.possible_agents[int(np.argwhere(~np.isfinite(raw))[0, 0])]
             raise ValueError(f"action of {bad} must be finite, got {actions[bad]!r}")
-        u = raw * self.mu[:, None] if self.action_mode == "unit" else raw
-        return u, np.linalg.norm(u, axis=1) / self.mu  # the kernel applies the norm saturation
+        return raw
 
     def _observe(self) -> dict[str, np.ndarray]:
         q, v = self._state.q, self._state.v

@@ -38,7 +38,7 @@ from lagav_env.control.law import avoidance_sum, control_law
 from lagav_env.control.objective import objective_scale
 from lagav_env.control.setpoint import deadlock_rotate, near_deadlock, setpoint_step
 from lagav_env.params import SwarmParams
-from lagav_env.vehicles import acceleration, mass_times
+from lagav_env.vehicles import acceleration, kinetic_energy, mass_times
 
 #: Default step (s); see README "Step-size study" for the convergence figures behind it.
 DEFAULT_DT = 0.01
@@ -51,10 +51,17 @@ METHODS = {
 }
 DEFAULT_METHOD = "imex"
 
-#: Swarm-wide settings the kernel reads; ``mode`` is ``MODE_LAW`` or ``MODE_FORCE``.
-KernelConfig = namedtuple("KernelConfig", "R h r deadlock_escape implicit_objective mode")
-MODE_LAW = 0
-MODE_FORCE = 1
+#: Swarm-wide settings the kernel reads: the radii, the law's switches, the ``mode`` (one of
+#: :data:`MODES`) and the tank's refill share ``refill`` (the ``rho`` of DESIGN.md 4(b)).
+KernelConfig = namedtuple("KernelConfig", "R h r deadlock_escape implicit_objective mode refill")
+#: Where each agent's force comes from (see :func:`advance`).
+MODE_LAW, MODE_FORCE, MODE_TANK, MODE_ADDITIVE = range(4)
+MODES = {
+    MODE_LAW: "the law (3) toward the goals (the paper; the set-point shield)",
+    MODE_FORCE: "the external force",
+    MODE_TANK: "external objective force + avoidance + damping, paid from energy tanks",
+    MODE_ADDITIVE: "external force + avoidance + damping, clipped (no guarantee)",
+}
 
 
 @njit(cache=True)
@@ -99,29 +106,97 @@ def implicit_objective(kind, vp, q, v, qo, i, u, uo, mubar, alpha, beta, dt, acc
 
 
 # Slots of the run-level accumulator ``diag`` that :func:`advance` carries across calls.
-MIN_DIST, MIN_DIST_T, V_LAST, MAX_DV, MAX_DV_T = range(5)
+MIN_DIST, MIN_DIST_T, V_LAST, MAX_DV, MAX_DV_T, W_START, MAX_EXCESS = range(7)
 # Columns of the per-call, per-agent ``window``.
-NEAREST, MAX_RATIO, MAX_CLOSE = range(3)
+NEAREST, MAX_RATIO, MAX_CLOSE, SHIELD_ACTIVE, SHIELD_DELTA = range(5)
 
 
 @njit(cache=True)
-def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, counts, window):
+def tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt):
+    """Largest ``s`` in [0, 1] for which the tank can pay for the objective force ``s u^L`` this step.
+
+    Semi-implicit Euler gives ``v+ = v_free + s dv`` (``v_free``: the step without ``u^L``,
+    ``dv = dt M^{-1} u^L``). The tank pays the work of ``s u^L`` and is refilled by the share
+    ``refill`` of the damping's dissipation, both over the integrator's own step (DESIGN.md 4(b)):
+    ``spend(s) = dt / mubar [s u^L - refill kappa v] . (v + v+(s)) / 2``, a quadratic
+    ``a s^2 + b s + c`` with ``a >= 0``. Returns 1 if ``spend(1) <= level``, else the root of
+    ``spend(s) = level`` in [0, 1) (0 when even ``s = 0`` overdraws, which only a damping that
+    adds energy can do).
+    """
+    a = 0.0
+    b = 0.0
+    c = 0.0
+    for k in range(v.shape[0]):
+        mean = v[k] + 0.5 * (v_free[k] - v[k])  # (v + v_free) / 2
+        a += 0.5 * uL[k] * dv[k]
+        b += uL[k] * mean - 0.5 * refill * kappa * v[k] * dv[k]
+        c -= refill * kappa * v[k] * mean
+    a *= dt / mubar
+    b *= dt / mubar
+    c = c * dt / mubar - level
+    if a + b + c <= 0.0:
+        return 1.0
+    if c >= 0.0:
+        return 0.0
+    if a > 0.0:
+        return (-b + math.sqrt(max(b * b - 4.0 * a * c, 0.0))) / (2.0 * a)
+    return -c / b  # f(0) < 0 < f(1) and f linear: b > 0
+
+
+@njit(cache=True)
+def _swarm_energy(q, v, tank, ag, pair_sum):
+    """``W = V^a + sum_i (T_i + q_i'^T M_i q_i' / (2 mubar_i))`` (DESIGN.md 4(b)), given ``V^a``."""
+    W = pair_sum
+    for i in range(q.shape[0]):
+        W += tank[i] + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
+    return W
+
+
+@njit(cache=True)
+def _note_energy(W, t, dt, diag):
+    """Fold the energy ``W`` (V of eq. (18) for the law) of the state at time ``t``, a step of
+    ``dt`` after the last one noted, into ``diag``."""
+    if math.isnan(diag[W_START]):
+        diag[W_START] = W
+    if W - diag[V_LAST] > diag[MAX_DV]:  # False while V_LAST is NaN
+        diag[MAX_DV] = W - diag[V_LAST]
+        diag[MAX_DV_T] = t - dt
+    diag[MAX_EXCESS] = max(diag[MAX_EXCESS], W - diag[W_START])
+    diag[V_LAST] = W
+
+
+@njit(cache=True)
+def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tank_cap, diag, counts, window):
     """Advance one swarm ``n_steps`` steps in place (see module docstring).
 
-    ``cfg`` (:class:`KernelConfig`) picks where the force comes from: ``MODE_LAW``, the paper's
-    law (3) with set-point ``qo`` progressing toward ``goal`` (the goal at ``t0``, moving at
-    ``goal_vel`` over the call); ``MODE_FORCE``, the external force ``u_ext`` (N, n) held over the
-    call (``qo`` and the goals are then unused). ``ag`` is a :class:`lagav_env.params.KernelAgents`.
+    ``cfg.mode`` (:data:`MODES`) picks where agent i's force comes from; ``u^a_i`` is eq. (9) and
+    everything is evaluated at every step from the true states:
 
-    Accumulators, updated in place: ``diag`` (5,) for the whole run, slots ``MIN_DIST, MIN_DIST_T``
-    (smallest pair distance and its time), ``V_LAST`` (V at the start of the last step, NaN before
-    the first), ``MAX_DV, MAX_DV_T`` (largest one-step increase of V and the time it started);
-    ``counts`` (N, 2) adds saturated steps and deadlock-escape steps; ``window`` (N, 3) keeps, per
-    agent, over the states the call moves through (every step's end, ``t0 < t <= t0 + n dt``), its
-    smallest distance to another agent (``NEAREST``) and the most agents inside its avoidance
-    region at once (``MAX_CLOSE``), and over its steps, its largest ``||u_i|| / mu_i`` before the
-    actuator limit (``MAX_RATIO``); the caller resets it. The distances of the state the call starts
-    from are not counted (see :meth:`Diagnostics.note_state` for a run's initial state).
+    * ``MODE_LAW``: the law (3), set-point ``qo`` progressing toward ``goal`` (the goal at ``t0``,
+      moving at ``goal_vel`` over the call); the set-point shield sets ``goal`` to the policy's
+      waypoints. The energy is ``V`` of eq. (18).
+    * ``MODE_FORCE``: the external force ``u_ext`` (N, n) held over the call; no energy is tracked.
+    * ``MODE_TANK``: ``u = s u^L + u^a - kappa q'`` with ``u^L = u_ext`` projected into
+      ``||u^L|| <= mubar beta`` and ``s`` from :func:`tank_scale`; ``tank`` (N,) is debited with
+      the work of ``s u^L`` and credited with ``cfg.refill`` of the damping's dissipation, capped at
+      ``tank_cap``. The energy is ``W`` of DESIGN.md 4(b) (:func:`_swarm_energy`).
+    * ``MODE_ADDITIVE``: ``u = u_ext + u^a - kappa q'`` (then the actuator limit): no guarantee;
+      ``W`` is tracked with empty tanks, for comparison.
+
+    Accumulators, updated in place: ``diag`` (7,) for the whole run, slots ``MIN_DIST, MIN_DIST_T``
+    (smallest pair distance and its time), ``V_LAST`` (the energy at the start of the last step,
+    NaN before the first), ``MAX_DV, MAX_DV_T`` (largest one-step increase of the energy and the
+    time it started), ``W_START`` (the first energy evaluated) and ``MAX_EXCESS`` (the largest
+    energy above it: what a certificate's margin must cover); ``counts`` (N, 2) adds saturated
+    steps and deadlock-escape steps; ``window`` (N, 5) keeps, per agent, over the states the call
+    moves through (every step's end, ``t0 < t <= t0 + n dt``), its smallest distance to another
+    agent (``NEAREST``) and the most agents inside its avoidance region at once (``MAX_CLOSE``),
+    and over its steps its largest ``||u_i|| / mu_i`` before the actuator limit (``MAX_RATIO``),
+    whether the shield overrode the policy (``SHIELD_ACTIVE``: the tank scaled ``u^L`` back, the
+    additive filter changed ``u_ext``, or eq. (6) held the set-point back) and by how much at most
+    (``SHIELD_DELTA``: ``(1 - s) ||u^L|| / mu``; ``||u - u_ext|| / mu``; metres held back); the caller
+    resets it. The distances of the state the call starts from are not counted (see
+    :meth:`Diagnostics.note_state` for a run's initial state).
     """
     N, n = q.shape
     uo = np.empty((N, n))
@@ -133,18 +208,21 @@ def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, cou
     g = np.empty(n)
     ui = np.empty(n)
     uoi = np.empty(n)
+    uL = np.empty(n)
+    v_free = np.empty(n)
+    v_old = np.empty(n)
     scratch = np.empty((2, n))
-    law = cfg.mode == MODE_LAW
+    mode = cfg.mode
+    law = mode == MODE_LAW
+    shielded_force = mode == MODE_TANK or mode == MODE_ADDITIVE
     t = t0
     for step in range(n_steps):
         if law:
-            V = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close)
-            if V - diag[V_LAST] > diag[MAX_DV]:  # False while V_LAST is NaN
-                diag[MAX_DV] = V - diag[V_LAST]
-                diag[MAX_DV_T] = t - dt
-            diag[V_LAST] = V
-        else:  # only the distances: V of eq. (18) says nothing about an external force
-            avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)
+            _note_energy(control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close), t, dt, diag)
+        else:
+            pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)
+            if shielded_force:
+                _note_energy(_swarm_energy(q, v, tank, ag, pair_sum), t, dt, diag)
         if step > 0:  # the call's first state closed the previous call (or is the run's start)
             _note_distances(nearest, close, t, diag, window)
         tau = t + dt - t0
@@ -152,7 +230,10 @@ def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, cou
             speed_sq = 0.0
             for k in range(n):
                 speed_sq += v[i, k] ** 2
+                v_old[k] = v[i, k]
             escape = False
+            s = 1.0
+            delta = 0.0
             if law:
                 uo_sq = 0.0
                 ua_sq = 0.0
@@ -172,6 +253,30 @@ def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, cou
                         ag.kind[i], ag.vp, q, v, qo, i, ui, uoi, ag.mubar[i], ag.alpha[i], ag.beta[i],
                         dt, acc, g,
                     )  # fmt: skip
+            elif shielded_force:
+                for k in range(n):
+                    uL[k] = u_ext[i, k]
+                    ui[k] = -ag.mubar[i] * ua[i, k] - ag.kappa[i] * v[i, k]  # eq. (9) and damping
+                if mode == MODE_TANK:
+                    cap = ag.mubar[i] * ag.beta[i] / max(_norm(uL), ag.mubar[i] * ag.beta[i])
+                    for k in range(n):
+                        uL[k] *= cap
+                        g[k] = ui[k] + uL[k]
+                    # the step is affine in the force: v+ = v_free + dt M^{-1} u^L
+                    acceleration(ag.kind[i], ag.vp, q, v, i, ui, acc)
+                    acceleration(ag.kind[i], ag.vp, q, v, i, g, uoi)
+                    for k in range(n):
+                        v_free[k] = v[i, k] + dt * acc[k]
+                        acc[k] = dt * (uoi[k] - acc[k])
+                    s = tank_scale(v_old, v_free, acc, uL, ag.kappa[i], ag.mubar[i], cfg.refill, tank[i], dt)
+                    delta = (1.0 - s) * _norm(uL) / ag.mu[i]
+                    if s < 1.0:
+                        window[i, SHIELD_ACTIVE] = 1.0
+                    for k in range(n):
+                        ui[k] += s * uL[k]
+                else:
+                    for k in range(n):
+                        ui[k] += uL[k]
             else:
                 for k in range(n):
                     ui[k] = u_ext[i, k]
@@ -181,24 +286,56 @@ def advance(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, cou
                 for k in range(n):
                     ui[k] /= ratio
                 counts[i, 0] += 1
+            if mode == MODE_ADDITIVE:
+                for k in range(n):
+                    g[k] = ui[k] - uL[k]
+                delta = _norm(g) / ag.mu[i]
+                if delta > 0.0:
+                    window[i, SHIELD_ACTIVE] = 1.0
+            if shielded_force:
+                window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], delta)
             acceleration(ag.kind[i], ag.vp, q, v, i, ui, acc)
             for k in range(n):
                 v[i, k] += dt * acc[k]
                 q[i, k] += dt * v[i, k]
+            if mode == MODE_TANK:
+                # debit the work of the applied s u^L, credit the damping's share, over this step
+                work = 0.0
+                damping = 0.0
+                scale = 1.0 / max(ratio, 1.0)
+                for k in range(n):
+                    mean = 0.5 * (v_old[k] + v[i, k])
+                    work += s * uL[k] * scale * mean
+                    damping += ag.kappa[i] * v_old[k] * scale * mean
+                level = tank[i] - dt * (work - cfg.refill * damping) / ag.mubar[i]
+                tank[i] = min(max(level, 0.0), tank_cap[i])
             if not law:
                 continue
             if escape:
                 if deadlock_rotate(q, qo, i, ag.kappa_o[i], dt, scratch) > 0.0:
                     counts[i, 1] += 1
             else:
+                gap = 0.0
                 for k in range(n):
                     g[k] = goal[i, k] + tau * goal_vel[i, k]
-                setpoint_step(
+                    gap += (g[k] - qo[i, k]) ** 2
+                moved = setpoint_step(
                     q, qo, i, g, speed_sq, ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], ag.kappa_o[i],
                     ag.alpha[i], ag.beta[i], dt,
                 )  # fmt: skip
+                held = math.sqrt(gap) * -math.expm1(-ag.kappa_o[i] * dt) - moved  # eq. (6)'s rate limit
+                if held > 1e-12 * (1.0 + math.sqrt(gap)):
+                    window[i, SHIELD_ACTIVE] = 1.0
+                    window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], held)
         t = t0 + (step + 1) * dt
-    avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)  # the state the call ends in
+    # the state the call ends in: its distances, and its energy for the excess (V_LAST is left to
+    # the next call's first step, which evaluates the same state)
+    if law:
+        W = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close)
+    else:
+        W = _swarm_energy(q, v, tank, ag, avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close))
+    if law or shielded_force:
+        diag[MAX_EXCESS] = max(diag[MAX_EXCESS], W - diag[W_START])
     _note_distances(nearest, close, t, diag, window)
 
 
@@ -214,12 +351,14 @@ def _note_distances(nearest, close, t, diag, window):
 
 
 @njit(cache=True)
-def advance_batch(q, v, qo, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, diag, counts, window):
+def advance_batch(
+    q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tank_cap, diag, counts, window
+):
     """:func:`advance` over a batch: every array gains a leading axis B (``ag``, ``cfg`` shared)."""
     for b in range(q.shape[0]):
         advance(
-            q[b], v[b], qo[b], goal[b], goal_vel[b], u_ext[b], t0, dt, n_steps, ag, cfg, diag[b], counts[b],
-            window[b],
+            q[b], v[b], qo[b], tank[b], goal[b], goal_vel[b], u_ext[b], t0, dt, n_steps, ag, cfg, tank_cap[b],
+            diag[b], counts[b], window[b],
         )  # fmt: skip
 
 
@@ -238,15 +377,21 @@ def evaluate(q, v, qo, ag, cfg):
 
 @dataclass
 class SwarmState:
-    """Positions ``q``, velocities ``v`` and set-points ``qo`` of a swarm, each ``(N, n)``."""
+    """Positions ``q``, velocities ``v`` and set-points ``qo`` of a swarm, each ``(N, n)``, and
+    the energy tanks ``tank`` (N,) of the tank shield (zero unless it fills them)."""
 
     q: np.ndarray
     v: np.ndarray
     qo: np.ndarray
     t: float = 0.0
+    tank: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.tank is None:
+            self.tank = np.zeros(self.q.shape[0])
 
     def copy(self) -> SwarmState:
-        return SwarmState(self.q.copy(), self.v.copy(), self.qo.copy(), self.t)
+        return SwarmState(self.q.copy(), self.v.copy(), self.qo.copy(), self.t, self.tank.copy())
 
 
 @dataclass
@@ -260,10 +405,10 @@ class Diagnostics:
     window: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        self.diag = np.array([np.inf, 0.0, np.nan, 0.0, 0.0])
+        self.diag = np.array([np.inf, 0.0, np.nan, 0.0, 0.0, np.nan, 0.0])
         self.counts = np.zeros((self.N, 2), dtype=np.int64)
         self.ratio_max = np.zeros(self.N)
-        self.window = np.empty((self.N, 3))
+        self.window = np.empty((self.N, 5))
         self.reset_window()
 
     def note_state(self, nearest: np.ndarray, t: float) -> None:
@@ -274,8 +419,7 @@ class Diagnostics:
 
     def reset_window(self) -> None:
         self.window[:, NEAREST] = np.inf
-        self.window[:, MAX_RATIO] = 0.0
-        self.window[:, MAX_CLOSE] = 0.0
+        self.window[:, [MAX_RATIO, MAX_CLOSE, SHIELD_ACTIVE, SHIELD_DELTA]] = 0.0
 
     def close_window(self) -> tuple[float, np.ndarray]:
         """Fold the last call's window into the run and return ``(min pair distance, max ratios)``."""
@@ -289,6 +433,11 @@ class Diagnostics:
         if V_final - self.diag[V_LAST] > self.diag[MAX_DV]:
             self.diag[MAX_DV] = V_final - self.diag[V_LAST]
             self.diag[MAX_DV_T] = t_final - dt
+
+    @property
+    def max_energy_excess(self) -> float:
+        """Largest ``W(t) - W(t_0)`` (``V`` of eq. (18) for the law) over the run; 0 without energy."""
+        return float(self.diag[MAX_EXCESS])
 
     @property
     def min_pair_distance(self) -> float:
@@ -315,14 +464,19 @@ class Diagnostics:
         return self.counts[:, 1].copy()
 
 
-def kernel_config(params: SwarmParams, method: str = DEFAULT_METHOD, mode: int = MODE_LAW) -> KernelConfig:
-    """The kernel's swarm-wide settings for ``params``, integration ``method`` (:data:`METHODS`), ``mode``."""
+def kernel_config(
+    params: SwarmParams, method: str = DEFAULT_METHOD, mode: int = MODE_LAW, refill: float = 0.0
+) -> KernelConfig:
+    """The kernel's settings for ``params``, integration ``method`` (:data:`METHODS`), ``mode``
+    (:data:`MODES`) and the tank's refill share ``refill`` in [0, 1]."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
-    if mode not in (MODE_LAW, MODE_FORCE):
-        raise ValueError(f"mode must be MODE_LAW ({MODE_LAW}) or MODE_FORCE ({MODE_FORCE}), got {mode!r}")
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {sorted(MODES)} ({MODES}), got {mode!r}")
+    if not (isinstance(refill, (int, float)) and 0.0 <= refill <= 1.0):
+        raise ValueError(f"refill must lie in [0, 1] (DESIGN.md 4(b)), got {refill!r}")
     R, h, r = float(params.R), float(params.h), float(params.r)
-    return KernelConfig(R, h, r, bool(params.deadlock_escape), method == "imex", mode)
+    return KernelConfig(R, h, r, bool(params.deadlock_escape), method == "imex", mode, float(refill))
 
 
 def run_steps(
@@ -335,17 +489,19 @@ def run_steps(
     goal: np.ndarray | None = None,
     goal_vel: np.ndarray | None = None,
     u_ext: np.ndarray | None = None,
+    tank_cap: np.ndarray | None = None,
 ) -> None:
-    """Advance ``state`` (in place, ``state.t`` too) by ``n_steps`` kernel steps of ``dt``.
+    """Advance ``state`` (in place, ``state.t`` and ``state.tank`` too) by ``n_steps`` steps of ``dt``.
 
-    ``goal``/``goal_vel`` drive the set-points in ``MODE_LAW``; ``u_ext`` is the held force in
-    ``MODE_FORCE``. Missing ones are zero.
+    ``goal``/``goal_vel`` drive the set-points in ``MODE_LAW``; ``u_ext`` is the held force of the
+    other modes; ``tank_cap`` (N,) the tank sizes of ``MODE_TANK``. Missing ones are zero.
     """
     zeros = np.zeros_like(state.q)
     advance(
-        state.q, state.v, state.qo,
+        state.q, state.v, state.qo, state.tank,
         zeros if goal is None else goal, zeros if goal_vel is None else goal_vel,
         zeros if u_ext is None else u_ext,
-        state.t, dt, n_steps, params.kernel, cfg, diagnostics.diag, diagnostics.counts, diagnostics.window,
+        state.t, dt, n_steps, params.kernel, cfg, np.zeros(params.N) if tank_cap is None else tank_cap,
+        diagnostics.diag, diagnostics.counts, diagnostics.window,
     )  # fmt: skip
     state.t += n_steps * dt

@@ -200,3 +200,83 @@ def size_alpha(scenario: Scenario, form: str = "eq17", margin: float = 0.1) -> f
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if V0(mid) < budget else (lo, mid)
     return lo
+
+
+# -- the tank shield (DESIGN.md 4(b)) --------------------------------------------------------------
+#
+# W = 1/2 sum_i sum_{j != i} V^a_ij + sum_i (T_i + q_i'^T M_i q_i' / (2 mubar_i)) with tanks
+# 0 <= T_i <= Tbar_i. With u_i = u^L_i + u^a_i - kappa_i q_i' and the tank paying u^L's power and
+# refilled by a share rho of the damping's, Property 2.1 gives
+# W' = -sum_i (1 - rho) kappa_i ||q_i'||^2 / mubar_i <= 0; the cap only lowers W. A pair at distance
+# r would need W >= V^a(r) = (R + h)/2 - r, so W(0) below that barrier keeps every pair apart. The
+# actuation bound is Prop. 4.4's: ||u^L_i|| <= mubar_i beta_i leaves eq. (16)'s split unchanged.
+
+
+def tank_energy(params: SwarmParams, q: np.ndarray, v: np.ndarray, tank: np.ndarray) -> float:
+    """``W`` of the tank shield at one state (avoidance + tanks + kinetic energies / mubar)."""
+    V_law = lyapunov(params, q, v, q)  # q^o = q: V^o = 0, so this is V^a + sum KE / mubar
+    return V_law + float(np.sum(tank))
+
+
+def tank_certificate(scenario: Scenario, tank_cap: np.ndarray) -> Certificate:
+    """Whether the tank shield, tanks full at ``tank_cap`` (N,), keeps ``scenario`` collision-free.
+
+    The form of eq. (17) with ``alpha_i`` replaced by ``Tbar_i``:
+    ``sum_i (Tbar_i + KE_i(0) / mubar_i) < (R + h)/2 - r`` (needs separation >= R), and its sharp
+    form ``W(0) < (R + h)/2 - r``. The actuation premises are those of Prop. 4.3(ii).
+    """
+    params = scenario.params
+    tank_cap = _tank_sizes(params, tank_cap)
+    state = scenario.initial_state()
+    rhs = barrier(params)
+    kinetic = float(kinetic_terms(params, np.linalg.norm(state.v, axis=1)).sum())
+    W0 = tank_energy(params, state.q, state.v, tank_cap)
+    min_sep = float(pair_distances(state.q).min()) if params.N > 1 else math.inf
+    speeds = np.linalg.norm(state.v, axis=1)
+    eq17 = Inequality(float(tank_cap.sum()) + kinetic, rhs)
+    premises = {
+        "r <= h < R": params.r <= params.h < params.R,
+        "initial separation >= R": min_sep >= params.R,
+        "initial speeds <= eta0": True,  # eta0 are the actual speeds
+        "initial speeds <= eta": bool(np.all(speeds <= params.eta)),
+        "mubar from a valid neighbour bound": bool(np.all(params.mubar <= params.mubar_valid * (1 + 1e-12))),
+        "tank form of eq. (17)": eq17.holds,
+    }
+    return Certificate(
+        eq17=eq17,
+        sharp=Inequality(W0, rhs),
+        premises=premises,
+        failed_premises=tuple(name for name, ok in premises.items() if not ok),
+        min_initial_separation=min_sep,
+        kinetic_part=kinetic,
+        V0=W0,
+    )
+
+
+def size_tanks(scenario: Scenario, margin: float = 0.1) -> np.ndarray:
+    """Equal tank sizes ``Tbar`` (N,) with ``W(0) = (1 - margin) ((R + h)/2 - r)`` at ``scenario``'s start.
+
+    ``margin`` must cover the discrete increase of ``W`` at the chosen step (the kernel reports
+    it as ``Diagnostics.max_energy_excess``). Raises ``ValueError`` when the initial avoidance and
+    kinetic energy alone use up the budget.
+    """
+    if not 0 <= margin < 1:
+        raise ValueError(f"margin must lie in [0, 1), got {margin!r}")
+    params = scenario.params
+    state = scenario.initial_state()
+    budget = (1 - margin) * barrier(params)
+    spent = tank_energy(params, state.q, state.v, np.zeros(params.N))
+    if spent >= budget:
+        raise ValueError(
+            f"no tank size > 0 certifies this start: its avoidance and kinetic energy {spent:.4f} alone "
+            f"reach the budget (1 - margin) ((R + h)/2 - r) = {budget:.4f}; start the agents slower or "
+            "farther apart"
+        )
+    return np.full(params.N, (budget - spent) / params.N)
+
+
+def _tank_sizes(params: SwarmParams, tank_cap) -> np.ndarray:
+    tank_cap = np.asarray(tank_cap, dtype=float)
+    if tank_cap.shape != (params.N,) or not np.all(np.isfinite(tank_cap)) or np.any(tank_cap < 0):
+        raise ValueError(f"tank sizes must be {params.N} finite numbers >= 0, got {tank_cap!r}")
+    return tank_cap

@@ -123,7 +123,8 @@ def test_batch_kernel_matches_single_swarm():
     ag = params.kernel
     cfg = kernel_config(params)
     zeros = np.zeros_like(goal)
-    advance_batch(q, v, qo, goal, zeros, zeros, 0.0, 0.01, 500, ag, cfg, diag, counts, window)
+    tanks = np.zeros((B, params.N))
+    advance_batch(q, v, qo, tanks, goal, zeros, zeros, 0.0, 0.01, 500, ag, cfg, tanks, diag, counts, window)
     for b, st in enumerate(states):
         diagnostics = Diagnostics(params.N)
         run_steps(params, st, 0.01, 500, diagnostics, cfg, scenario.goals)

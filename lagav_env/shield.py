@@ -1,0 +1,292 @@
+"""Shields: wrap a policy's actions so that the swarm keeps the collision guarantee.
+
+``shield(env, mode)`` returns a PettingZoo ``ParallelEnv`` whose actions a learned policy chooses
+and whose physics is one mode of the simulation kernel (:func:`lagav_env.sim.advance`), so the
+avoidance term, the damping and the tank are evaluated at every kernel step from the true states,
+not once per environment step. Each agent's shield uses only its own state and the agents within
+R: the shields are as decentralized as the paper's law.
+
+========== ========================================= ============================================
+mode       the policy chooses (action in [-1, 1]^n)  guarantee
+========== ========================================= ============================================
+setpoint   a waypoint ``q_i + L a_i`` (``L`` =       Prop. 4.3 unchanged: the paper's law (3)
+           ``waypoint_range``, default R); the law   drives the agent, eq. (6) rate-limits its
+           and eq. (6) move the set-point toward it  set-point toward the waypoint, so
+                                                     ``dV/dt <= 0`` whatever the policy does
+tank       an objective force ``u^L_i = mubar_i      the tank certificate (DESIGN.md 4(b)):
+           beta_i a_i``, paid from a per-agent       ``W(0) < (R + h)/2 - r`` keeps every pair
+           energy tank; ``u = s u^L + u^a - kappa    apart; ``||u_i|| <= mu_i`` by Prop. 4.4
+           q'`` with ``s`` in [0, 1] the scale the
+           tank can pay for over the step
+additive   a force ``u^L_i = mu_i a_i``;             NONE: it bounds the force, not the energy
+           ``clip_mu(u^L + u^a - kappa q')``         that brings agents together. For comparison.
+========== ========================================= ============================================
+
+Actions are norm-saturated into the unit ball (the direction is kept). The proof sketches are in
+the README ("Shields"). Discrete time: the tank is debited with the work its force does in the
+integrator's own step and credited with the share ``refill`` of the damping's dissipation in that
+step (:func:`lagav_env.sim.tank_scale`); what remains is the O(dt) error of the avoidance term,
+which the sizing margin covers (``info["w_increase"]`` reports it). The set-point shield uses the
+kernel's budgeted eq. (6) and its implicit objective term (``max_lyapunov_increase`` is 0 in the
+paper's run).
+
+What the shield cannot prove it says: on every reset it evaluates its mode's certificate for
+the actual initial state (:func:`lagav_env.control.design.certify` for ``setpoint``,
+:func:`~lagav_env.control.design.tank_certificate` for ``tank``), with ``mubar`` from the valid
+packing bound. ``strict=True`` raises with the failing conditions; otherwise it warns once and
+reports ``info[agent]["certified"] = False``. ``additive`` is never certified (and refuses
+``strict=True``).
+
+Observations gain, at the end of the base layout: ``setpoint`` (n,), ``q^o_i - q_i``, in set-point
+mode; ``tank`` (1,), the tank's fill ``T_i / Tbar_i``, in tank mode. ``info[agent]`` gains
+``shield_active`` (the shield overrode the policy at some kernel step: eq. (6) held the set-point
+back, the tank scaled ``u^L`` back, or the additive filter changed the force),
+``shield_delta`` (the largest override: metres of set-point held back; ``(1 - s) ||u^L|| / mu``;
+``||u - u^L|| / mu``), ``certified``, ``w_increase`` (the largest ``W(t) - W(0)`` so far in the
+episode, ``V`` of eq. (18) for the set-point shield: the discrete error the margin must cover),
+``w_step_increase`` (the largest one-step increase) and, in tank mode, ``tank`` (the level).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo.utils import BaseParallelWrapper
+
+from lagav_env.control.design import Certificate, certify, size_tanks, tank_certificate
+from lagav_env.env import LagavParallelEnv
+from lagav_env.sensing import ObservationLayout
+from lagav_env.sim import (
+    MAX_DV,
+    MAX_EXCESS,
+    MODE_ADDITIVE,
+    MODE_LAW,
+    MODE_TANK,
+    SHIELD_ACTIVE,
+    SHIELD_DELTA,
+    kernel_config,
+)
+
+SHIELD_MODES = {
+    "setpoint": "policy picks waypoints; the paper's law and eq. (6) do the rest (Prop. 4.3)",
+    "tank": "policy picks the objective force; energy tanks keep W non-increasing (tank certificate)",
+    "additive": "clip(u^L + u^a - kappa q'): NO guarantee, for comparison only",
+}
+#: Default share of the damping's dissipation that refills a tank (DESIGN.md 4(b)'s rho).
+DEFAULT_REFILL = 0.9
+#: Default relative margin of the certificate (covers the discrete increase of W).
+DEFAULT_MARGIN = 0.1
+
+
+class CertificateWarning(UserWarning):
+    """The shield's certificate does not hold for an initial state: the episode runs unproved."""
+
+
+class ShieldedEnv(BaseParallelWrapper):
+    """A :class:`~lagav_env.env.LagavParallelEnv` whose actions pass through a shield (see module)."""
+
+    def __init__(
+        self,
+        env: LagavParallelEnv,
+        mode: str,
+        strict: bool = False,
+        waypoint_range: float | None = None,
+        tank_size: float | np.ndarray | None = None,
+        margin: float = DEFAULT_MARGIN,
+        refill: float = DEFAULT_REFILL,
+    ):
+        if not isinstance(env, LagavParallelEnv):
+            raise TypeError(
+                f"shield() wraps a lagav_env.LagavParallelEnv itself (not another wrapper), got "
+                f"{type(env).__name__}; apply other wrappers around the shielded env"
+            )
+        if mode not in SHIELD_MODES:
+            raise ValueError(f"unknown shield mode {mode!r}; modes: {sorted(SHIELD_MODES)}")
+        if env.action_mode != "unit":
+            raise ValueError(
+                f"the shield defines its own actions in [-1, 1]^n; create the env with action_mode='unit', "
+                f"not {env.action_mode!r}"
+            )
+        if not isinstance(strict, (bool, np.bool_)):
+            raise ValueError(f"strict must be True or False, got {strict!r}")
+        if mode == "additive" and strict:
+            raise ValueError(
+                "the additive shield has no guarantee, so strict=True cannot hold; use 'setpoint' or 'tank'"
+            )
+        if not (isinstance(margin, (int, float)) and 0 <= margin < 1):
+            raise ValueError(f"margin must lie in [0, 1), got {margin!r}")
+        if not (isinstance(refill, (int, float)) and 0 <= refill <= 1):
+            raise ValueError(f"refill must lie in [0, 1] (the rho of DESIGN.md 4(b)), got {refill!r}")
+        if mode != "setpoint" and waypoint_range is not None:
+            raise ValueError("waypoint_range applies to the 'setpoint' shield only")
+        if mode != "tank" and tank_size is not None:
+            raise ValueError("tank_size applies to the 'tank' shield only")
+        super().__init__(env)
+        self.shield_mode = mode
+        self.strict = bool(strict)
+        self.margin = float(margin)
+        self.refill = float(refill)
+        params = env.scenario.params
+        self.waypoint_range = None
+        if mode == "setpoint":
+            self.waypoint_range = _positive(
+                "waypoint_range", params.R if waypoint_range is None else waypoint_range
+            )
+        self._tank_size = None if tank_size is None else _tank_size(tank_size, params.N)
+        kernel_mode = {"setpoint": MODE_LAW, "tank": MODE_TANK, "additive": MODE_ADDITIVE}[mode]
+        self._cfg = kernel_config(params, env.method, kernel_mode, self.refill)
+        #: Newtons per unit of action, per agent, in the force modes (None for setpoint).
+        self.force_scale = {
+            "setpoint": None,
+            "tank": params.mubar * params.column("beta"),
+            "additive": params.column("mu"),
+        }[mode]
+        extra = {"setpoint": (("setpoint", (env.n,)),), "tank": (("tank", (1,)),), "additive": ()}[mode]
+        self.layout = ObservationLayout(env.layout.fields + extra)
+        self._obs_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
+        self._warned = False
+        self.certificate: Certificate | None = None
+        self.tank_cap = np.zeros(params.N)
+
+    # -- the API ----------------------------------------------------------------------------------
+
+    @property
+    def agents(self) -> list[str]:
+        return self.env.agents
+
+    @property
+    def possible_agents(self) -> list[str]:
+        return self.env.possible_agents
+
+    @property
+    def num_steps(self) -> int:
+        return self.env.num_steps
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        self.env.observation_space(agent)  # checks the name
+        return self._obs_space
+
+    def observation_layout(self, agent: str | None = None) -> dict[str, slice]:
+        if agent is not None:
+            self.env.observation_space(agent)
+        return self.layout.slices()
+
+    def reset(self, seed: int | None = None, options: Mapping | None = None):
+        observations, infos = self.env.reset(seed=seed, options=options)
+        env = self.env
+        scenario = env.scenario
+        self.certificate = None
+        if self.shield_mode == "setpoint":
+            self.certificate = certify(scenario)
+        elif self.shield_mode == "tank":
+            self.tank_cap = self._size_tanks(scenario)
+            env._state.tank[:] = self.tank_cap
+            self.certificate = tank_certificate(scenario, self.tank_cap)
+        self.certified = self.certificate is not None and self.certificate.collision_free
+        if self.shield_mode != "additive" and not self.certified:
+            self._report_uncertified()
+        return self._observe(observations), {a: {**infos[a], "certified": self.certified} for a in infos}
+
+    def step(self, actions: Mapping[str, Any]):
+        env = self.env
+        a = env._stack_actions(actions)
+        norm = np.linalg.norm(a, axis=1, keepdims=True)
+        a = a / np.maximum(norm, 1.0)  # norm saturation into the unit ball
+        if self.shield_mode == "setpoint":
+            env._advance(self._cfg, goal=env._state.q + self.waypoint_range * a)
+        else:
+            env._advance(self._cfg, u_ext=self.force_scale[:, None] * a, tank_cap=self.tank_cap)
+        observations, rewards, terminations, truncations, infos = env._conclude()
+        window, diag = env._diag.window, env._diag.diag
+        for agent, info in infos.items():
+            i = env.agent_name_mapping[agent]
+            info["shield_active"] = bool(window[i, SHIELD_ACTIVE] > 0)
+            info["shield_delta"] = float(window[i, SHIELD_DELTA])
+            info["certified"] = self.certified
+            info["w_increase"] = float(diag[MAX_EXCESS])
+            info["w_step_increase"] = float(diag[MAX_DV])
+            if self.shield_mode == "tank":
+                info["tank"] = float(env._state.tank[i])
+        return self._observe(observations), rewards, terminations, truncations, infos
+
+    # -- internals ----------------------------------------------------------------------------------
+
+    def _size_tanks(self, scenario) -> np.ndarray:
+        if self._tank_size is not None:
+            return self._tank_size.copy()
+        try:
+            return size_tanks(scenario, self.margin)
+        except ValueError as err:  # reported by the certificate of empty tanks
+            if self.strict:
+                raise
+            warnings.warn(f"tank shield: {err}; tanks left empty", CertificateWarning, stacklevel=3)
+            return np.zeros(scenario.params.N)
+
+    def _report_uncertified(self) -> None:
+        failed = ", ".join(self.certificate.failed_premises) or "the barrier inequality"
+        message = (
+            f"{self.shield_mode} shield: the certificate does not hold for this initial state "
+            f"(failed: {failed}; W(0) = {self.certificate.V0:.4f} against the barrier "
+            f"{self.certificate.sharp.rhs:.4f}); the episode runs without a proof"
+        )
+        if self.strict:
+            raise ValueError(message)
+        if not self._warned:
+            warnings.warn(message + " (warned once; see info['certified'])", CertificateWarning, stacklevel=3)
+            self._warned = True
+
+    def _observe(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        env = self.env
+        if self.shield_mode == "additive":
+            return observations
+        if self.shield_mode == "setpoint":
+            extra = env._state.qo - env._state.q
+        else:
+            extra = np.divide(env._state.tank, self.tank_cap, out=np.zeros(env.N), where=self.tank_cap > 0)[
+                :, None
+            ]
+        return {
+            a: np.concatenate([obs, extra[env.agent_name_mapping[a]].astype(np.float32)])
+            for a, obs in observations.items()
+        }
+
+
+def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **options: Any) -> ShieldedEnv:
+    """Wrap ``env`` in the shield ``mode`` (:data:`SHIELD_MODES`); see :mod:`lagav_env.shield`.
+
+    Options: ``waypoint_range`` (m, setpoint; default R), ``tank_size`` (one number or N, tank;
+    default sized at every reset by :func:`~lagav_env.control.design.size_tanks` with ``margin``),
+    ``margin`` (default 0.1), ``refill`` (tank; the share of damping that refills, default 0.9).
+    """
+    allowed = {"waypoint_range", "tank_size", "margin", "refill"}
+    unknown = sorted(set(options) - allowed)
+    if unknown:
+        raise ValueError(f"unknown shield option(s) {unknown}; allowed: {sorted(allowed)}")
+    return ShieldedEnv(env, mode, strict, **options)
+
+
+def _positive(name: str, value: Any) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+def _tank_size(value: Any, N: int) -> np.ndarray:
+    try:
+        sizes = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        sizes = np.empty(0)
+    if sizes.ndim == 0:
+        sizes = np.full(N, float(sizes))
+    if sizes.shape != (N,) or not np.all(np.isfinite(sizes)) or np.any(sizes < 0):
+        raise ValueError(f"tank_size must be one number or {N} numbers, finite and >= 0, got {value!r}")
+    return sizes
