@@ -77,8 +77,11 @@ SHIELD_MODES = {
     "tank": "policy picks the objective force; energy tanks keep W non-increasing (tank certificate)",
     "additive": "clip(u^L + u^a - kappa q'): NO guarantee, for comparison only",
 }
-#: Default share of the damping's dissipation that refills a tank (DESIGN.md 4(b)'s rho).
-DEFAULT_REFILL = 0.9
+#: Default share of the damping's dissipation that refills a tank (DESIGN.md 4(b)'s rho). With 1,
+#: W is constant in continuous time (still W(t) <= W(0)): a tank gets back what the damping takes
+#: from the motion it paid for, so agents can travel any distance on a fixed budget. Below 1 every
+#: metre drains the tank (measured: at 0.9 the circle N = 8 swap with mu = 200 stalls mid-way).
+DEFAULT_REFILL = 1.0
 #: Default relative margin of the certificate (covers the discrete increase of W).
 DEFAULT_MARGIN = 0.1
 
@@ -261,7 +264,7 @@ def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **op
 
     Options: ``waypoint_range`` (m, setpoint; default R), ``tank_size`` (one number or N, tank;
     default sized at every reset by :func:`~lagav_env.control.design.size_tanks` with ``margin``),
-    ``margin`` (default 0.1), ``refill`` (tank; the share of damping that refills, default 0.9).
+    ``margin`` (default 0.1), ``refill`` (tank; the share of damping that refills, default 1).
     """
     allowed = {"waypoint_range", "tank_size", "margin", "refill"}
     unknown = sorted(set(options) - allowed)
