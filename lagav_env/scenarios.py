@@ -16,7 +16,8 @@ name        n  what                                      own overrides (default)
 =========== == ========================================= ======================== ==========
 paper12     2  Section VI / Table I, exactly             ``alpha`` (0.688),       2000
                                                          ``packing`` ("paper")
-circle      2  N on a circle, goals antipodal            ``N`` (12), ``radius``   600
+circle      2  N on a circle, goals antipodal            ``N`` (12), ``radius``,  600
+                                                         ``jitter`` (0 m)
 random      2  random starts and goals in a square box   ``N`` (20), ``side``     600
 crossing    2  two single-file streams crossing at 0     ``N`` (12, even),        600
                                                          ``angle`` (90 deg),
@@ -325,19 +326,23 @@ def _ring_min_radius(N: int, separation: float) -> float:
     return separation / (2.0 * math.sin(math.pi / N))
 
 
-def build_circle(rng: np.random.Generator, N: Any, radius: Any, **common: Any) -> Scenario:
+def build_circle(rng: np.random.Generator, N: Any, radius: Any, jitter: Any, **common: Any) -> Scenario:
     """N agents evenly on a circle about the origin, each going to its antipode, from rest.
 
-    ``radius`` defaults to the smallest at which neighbours are ``1.05 R`` apart along the chord,
-    but at least 10 m; an explicit ``radius`` must keep neighbours at least ``R`` apart. The goals
-    are the points reflected through the centre, so every path crosses the centre. ``rng`` is unused.
+    ``radius`` defaults to the smallest at which neighbours are ``1.05 R + 2 jitter`` apart along
+    the chord, but at least 10 m; an explicit ``radius`` must keep neighbours at least ``R`` apart.
+    The goals are the points reflected through the centre, so every path crosses the centre.
+    ``jitter`` (m, default 0: the same episode for every seed) moves each start and each goal by a
+    uniform draw from the disc of that radius (from ``rng``), so that seeded episodes differ.
     """
-    del rng
     N = _integer("N", N, 2)
+    jitter = _real("jitter", jitter)
+    if jitter < 0:
+        raise ValueError(f"jitter must be >= 0 m, got {jitter!r}")
     values = _common(common)
     R = values["R"]
     if radius is None:
-        radius = max(MIN_RADIUS, _ring_min_radius(N, SEPARATION * R))
+        radius = max(MIN_RADIUS, _ring_min_radius(N, SEPARATION * R + 2 * jitter))
     else:
         radius = _positive("radius", radius, " of metres")
         least = _ring_min_radius(N, R)
@@ -347,8 +352,23 @@ def build_circle(rng: np.random.Generator, N: Any, radius: Any, **common: Any) -
                 f"got {radius!r}"
             )
     theta = 2.0 * math.pi * np.arange(N) / N
-    q0 = radius * np.stack([np.cos(theta), np.sin(theta)], axis=1)
-    return _assemble("circle", values, q0, -q0)
+    ring = radius * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    q0, goals = ring + _disc(rng, N, jitter), -ring + _disc(rng, N, jitter)
+    if jitter > 0 and min(_min_distance(q0), _min_distance(goals)) < R:
+        raise ValueError(
+            f"jitter {jitter} m lets starts or goals come closer than R = {R} on a ring of radius "
+            f"{radius:.4g} m; enlarge the radius or lower the jitter"
+        )
+    return _assemble("circle", values, q0, goals)
+
+
+def _disc(rng: np.random.Generator, N: int, radius: float) -> np.ndarray:
+    """N points uniform in the disc of ``radius`` about the origin (zeros without drawing for 0)."""
+    if radius == 0:
+        return np.zeros((N, 2))
+    angle = rng.uniform(0.0, 2.0 * math.pi, N)
+    rho = radius * np.sqrt(rng.uniform(0.0, 1.0, N))
+    return np.stack([rho * np.cos(angle), rho * np.sin(angle)], axis=1)
 
 
 def _sample_separated(rng: np.random.Generator, N: int, side: float, R: float, what: str) -> np.ndarray:
@@ -551,7 +571,11 @@ PRESETS: dict[str, Preset] = {
         fixed=True,
     ),
     "circle": _preset(
-        "circle", build_circle, "N agents on a circle, goals antipodal", {"N": 12, "radius": None}, 600
+        "circle",
+        build_circle,
+        "N agents on a circle, goals antipodal",
+        {"N": 12, "radius": None, "jitter": 0.0},
+        600,
     ),
     "random": _preset(
         "random", build_random, "random starts and goals in a square box", {"N": 20, "side": None}, 600

@@ -265,3 +265,15 @@ def test_registry():
     assert set(PRESETS["paper12"].defaults) == {"alpha", "packing"}
     for name in CONFIGURABLE:
         assert {"N", "R", "r", "h", "mass", "mu", "alpha", "vehicle"} <= set(PRESETS[name].defaults)
+
+
+def test_circle_jitter_makes_seeded_episodes_differ_and_keeps_them_apart():
+    plain = [make_scenario("circle", np.random.default_rng(s), N=8) for s in (0, 1)]
+    np.testing.assert_array_equal(plain[0].q0, plain[1].q0)
+    a, b = (make_scenario("circle", np.random.default_rng(s), N=8, jitter=1.0) for s in (0, 1))
+    assert not np.allclose(a.q0, b.q0) and not np.allclose(a.goals, b.goals)
+    for s in (a, b):
+        assert pair_distances(s.q0).min() >= s.params.R and pair_distances(s.goals).min() >= s.params.R
+        assert np.abs(np.linalg.norm(s.q0, axis=1) - np.linalg.norm(plain[0].q0, axis=1)).max() > 0
+    with pytest.raises(ValueError, match="jitter must be >= 0"):
+        make_scenario("circle", np.random.default_rng(0), jitter=-1.0)
