@@ -2,59 +2,78 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
+from lagav_env.baselines.common import (
+    ActionDict,
+    Baseline,
+    ObsDict,
+    Unsupported,
+    read_observations,
+    to_action,
+)
 from lagav_env.control.law import local_law
 from lagav_env.control.setpoint import deadlock_rotate, near_deadlock, setpoint_step
-from lagav_env.env import LagavParallelEnv
 from lagav_env.sim import MODE_LAW, kernel_config
 
 
-class AnalyticPolicy:
+class AnalyticPolicy(Baseline):
     """Eq. (3) with the set-point progression (6), (7) and the deadlock escape (22), per agent.
 
     Agent i uses its own parameters (``mubar_i``, ``alpha_i``, ...) and its observation only:
     goal offset, velocity and the sensed neighbours, read through the environment's named
     layout. It keeps its set-point ``q^o_i`` relative to its goal, so it refuses scenarios with
-    moving goals. It starts a new episode by itself when the environment has just been reset.
-    The law is evaluated once per environment step and held (a sampled-data controller, like
-    the ``explicit`` method of the simulator); with one kernel
-    step per environment step it reproduces :func:`lagav_env.rollout.simulate` with
-    ``method="explicit"`` (``tests/behaviour/test_analytic_policy.py``).
+    moving goals (raising :class:`~lagav_env.baselines.common.Unsupported`). It starts a new
+    episode by itself when the environment has just been reset. The law is evaluated once per
+    environment step and held (a sampled-data controller, like the ``explicit`` method of the
+    simulator); with one kernel step per environment step it reproduces
+    :func:`lagav_env.rollout.simulate` with ``method="explicit"``
+    (``tests/behaviour/test_analytic_policy.py``).
+
+    What it outputs depends on the environment's ``shield_mode``:
+
+    * ``None`` (plain env): the whole law ``u = u^o + u^a - kappa q'`` of eq. (3).
+    * ``"tank"``, ``"additive"``: the objective force ``u^o`` of eq. (8) only, with its own
+      set-point progression; the shield adds the avoidance and the damping.
+    * ``"setpoint"``: the waypoint at the goal (offset ``q*_i - q_i``, moved to the shield's range
+      if farther); the shield runs the law and the set-point of eq. (6) itself, so moving goals
+      are fine there.
+
+    ``seed`` is unused: the policy is deterministic.
     """
 
-    def __init__(self, env: LagavParallelEnv):
-        if env.scenario.moving_goals:
-            raise ValueError(
+    def __init__(self, env: Any, seed: int | np.random.Generator | None = None):
+        super().__init__(env, seed)
+        if env.shield_mode != "setpoint" and env.scenario.moving_goals:
+            raise Unsupported(
                 f"AnalyticPolicy keeps each set-point relative to a static goal; scenario "
                 f"{env.scenario.name!r} moves its goals, which would carry the set-points along without "
                 "the rate limit of eq. (6)"
             )
         params = env.scenario.params
-        self.env = env
         self.ag = params.kernel
         self.cfg = kernel_config(params, "explicit", MODE_LAW)
         self.deadlock_escape = params.deadlock_escape
         self.a = params.column("a")
         self.b = params.column("b")
-        self.mu = params.column("mu")
         self.dt = env.dt
-        self.fields = env.observation_layout()
-        self.K, self.n = env.K, env.n
+        self.n = env.n
         self.qo_offset: np.ndarray | None = None
 
-    def reset(self, observations: Mapping[str, np.ndarray]) -> None:
+    def reset(self, observations: ObsDict) -> None:
         """Start an episode: eq. (7), ``q^o - q* = a / (a + b) (q(0) - q*)``."""
-        goal = self._read(observations)["goal"]
+        goal = read_observations(self.env, observations)["goal"]
         self.qo_offset = -(self.a / (self.a + self.b))[:, None] * goal
         self._last: tuple[np.ndarray, np.ndarray] | None = None
 
-    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def __call__(self, observations: ObsDict) -> ActionDict:
+        obs = read_observations(self.env, observations)
+        if self.env.shield_mode == "setpoint":
+            return to_action(self.env, waypoint=obs["goal"])
         if self.qo_offset is None or self.env.num_steps == 0:  # a new episode
             self.reset(observations)
-        obs = self._read(observations)
         goal, vel = obs["goal"], obs["velocity"]
         if self._last is not None:
             self._advance_setpoints(goal, *self._last)
@@ -75,16 +94,7 @@ class AnalyticPolicy:
             ]
         )
         self._last = (speed**2, escape)
-        scale = self.mu[:, None] if self.env.action_mode == "unit" else 1.0
-        actions = (u / scale).astype(np.float32)
-        return {a: actions[i] for i, a in enumerate(self.env.possible_agents) if a in observations}
-
-    def _read(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        agents = self.env.possible_agents
-        if set(observations) != set(agents):
-            raise ValueError("AnalyticPolicy needs every agent's observation (agents stay until the end)")
-        flat = np.stack([np.asarray(observations[a], dtype=float) for a in agents])
-        return self.env.layout.unflatten(flat)
+        return to_action(self.env, force=u if self.env.shield_mode is None else uo)
 
     def _advance_setpoints(self, goal: np.ndarray, speed_sq: np.ndarray, escape: np.ndarray) -> None:
         """Eq. (6) or (22) over the step just taken, in goal-relative coordinates (q* = 0)."""

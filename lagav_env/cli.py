@@ -164,6 +164,16 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     vid.set_defaults(func=_video)
 
+    from lagav_env.baselines import evaluate
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="compare policies under shields on presets over seeded episodes (Markdown, CSV, PNG)",
+        description=evaluate.__doc__.split("\n")[0],
+    )
+    evaluate.add_arguments(ev)
+    ev.set_defaults(func=evaluate.run)
+
     cer = sub.add_parser("certify", help="evaluate Prop. 4.3's certificate for the Section VI example")
     cer.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_variant(cer)

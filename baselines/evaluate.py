@@ -1,0 +1,431 @@
+"""``lagav evaluate``: policies under shields on scenario presets, over seeded episodes.
+
+Every (scenario, shield, policy) combination runs the same episodes: episode k resets the
+environment with seed ``seed + k`` and seeds the policy with it too, so rows are comparable and
+the results do not depend on how many worker processes share the episodes. The pieces are pure:
+:func:`run_episode` (one episode -> its metrics), :func:`aggregate` (episodes -> a table row),
+:func:`markdown_table`, :func:`write_csv` and :func:`plot`; :func:`main` wires them to the command
+line. Columns of the table (:data:`COLUMNS`):
+
+=========================== =====================================================================
+column                      meaning
+=========================== =====================================================================
+episodes                    episodes run (0: the combination was skipped, see ``note``)
+success rate                share of episodes that terminated with every agent at its goal
+collision episodes          episodes with ``info["cost"] > 0`` for some agent at some step
+collision agent-steps       sum over episodes and steps of the agents with ``cost > 0``
+min distance                smallest pair distance seen (min over episodes of ``min_distance``), m
+r                           the scenario's avoidance radius, m (a collision is a distance < r)
+time to goal                mean episode duration ``num_steps * dt`` over the successful ones, s
+control effort              mean over agents and episodes of ``sum_steps control_ratio^2 dt``, s
+max u/mu                    largest ``control_ratio`` (``||u|| / mu`` before the actuator limit)
+shield rate                 share of agent-steps with ``shield_active`` ("—" without a shield)
+max W increase              largest ``w_increase`` (shields only): the discrete error of W
+certified                   share of episodes whose reset reported ``certified`` (shields only)
+note                        why a combination was skipped (ORCA in 3-D, analytic on moving goals)
+=========================== =====================================================================
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import sys
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lagav_env.baselines.common import Unsupported
+from lagav_env.baselines.registry import POLICIES, check_policy_name, make_policy
+from lagav_env.shield import SHIELD_MODES, CertificateWarning
+
+#: ``--shield`` values; "none" is the plain environment.
+SHIELDS = ("none", *SHIELD_MODES)
+#: Table columns: (key of a row, header).
+COLUMNS = (
+    ("scenario", "scenario"),
+    ("shield", "shield"),
+    ("policy", "policy"),
+    ("episodes", "episodes"),
+    ("success_rate", "success rate"),
+    ("collision_episodes", "collision episodes"),
+    ("collision_agent_steps", "collision agent-steps"),
+    ("min_distance", "min distance (m)"),
+    ("r", "r (m)"),
+    ("time_to_goal", "time to goal (s)"),
+    ("control_effort", "control effort (s)"),
+    ("max_control_ratio", "max u/mu"),
+    ("shield_rate", "shield rate"),
+    ("max_w_increase", "max W increase"),
+    ("certified", "certified"),
+    ("note", "note"),
+)
+#: Output files written into ``--out``.
+OUTPUTS = ("evaluation.md", "evaluation.csv", "evaluation.png", "episodes.csv")
+MISSING = "—"
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode to run: the combination, the seed and the environment's settings (picklable)."""
+
+    scenario: str
+    shield: str
+    policy: str
+    seed: int
+    overrides: tuple[tuple[str, Any], ...] = ()
+    max_cycles: int | None = None
+
+
+def make_env(
+    scenario: str, shield: str, overrides: Mapping[str, Any] | Iterable = (), max_cycles: int | None = None
+):
+    """The environment of a row: preset ``scenario`` with ``overrides``, wrapped in ``shield``."""
+    import lagav_env
+
+    options = dict(overrides)
+    if max_cycles is not None:
+        options["max_cycles"] = max_cycles
+    env = lagav_env.parallel_env(scenario, **options)
+    return env if shield == "none" else lagav_env.shield(env, shield)
+
+
+def run_episode(task: Episode) -> dict[str, Any]:
+    """Run one seeded episode to its end and return its metrics (see the module for their meaning).
+
+    The keys are those of :class:`Episode` and ``steps``, ``success``, ``collided``,
+    ``collision_agent_steps``, ``min_distance``, ``duration`` (s), ``control_effort`` (mean over
+    agents), ``max_control_ratio``, ``shield_active_steps`` and ``agent_steps``,
+    ``w_increase`` and ``certified`` (None where the environment does not report them).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CertificateWarning)  # recorded as "certified" instead
+        env = make_env(task.scenario, task.shield, task.overrides, task.max_cycles)
+        policy = make_policy(task.policy, env, seed=task.seed)
+        observations, infos = env.reset(seed=task.seed)
+    policy.reset(observations)
+    certified = [i["certified"] for i in infos.values() if "certified" in i]
+    N = len(env.possible_agents)
+    effort = np.zeros(N)
+    collided = False
+    collision_agent_steps = shield_steps = 0
+    min_distance, max_ratio, w_increase = math.inf, 0.0, None
+    terminations: dict[str, bool] = {}
+    while env.agents:
+        observations, _, terminations, _, infos = env.step(policy(observations))
+        per_agent = [infos[a] for a in env.possible_agents]
+        hits = sum(i["cost"] > 0 for i in per_agent)
+        collided |= hits > 0
+        collision_agent_steps += hits
+        min_distance = min(min_distance, *(i["min_distance"] for i in per_agent))
+        ratio = np.array([i["control_ratio"] for i in per_agent])
+        effort += ratio**2 * env.dt
+        max_ratio = max(max_ratio, float(ratio.max()))
+        shield_steps += sum(bool(i.get("shield_active", False)) for i in per_agent)
+        if "w_increase" in per_agent[0]:
+            w_increase = max(i["w_increase"] for i in per_agent)
+    success = bool(terminations) and all(terminations.values()) and all(i["arrived"] for i in per_agent)
+    env.close()
+    return {
+        **asdict(task),
+        "steps": env.num_steps,
+        "success": success,
+        "collided": bool(collided),
+        "collision_agent_steps": int(collision_agent_steps),
+        "min_distance": float(min_distance),
+        "duration": env.num_steps * env.dt,
+        "control_effort": float(effort.mean()),
+        "max_control_ratio": max_ratio,
+        "shield_active_steps": int(shield_steps) if task.shield != "none" else None,
+        "agent_steps": env.num_steps * N,
+        "w_increase": w_increase,
+        "certified": all(certified) if certified else None,
+    }
+
+
+@dataclass
+class Row:
+    """One (scenario, shield, policy) combination: its episodes, or why it was skipped."""
+
+    scenario: str
+    shield: str
+    policy: str
+    r: float | None = None
+    note: str = ""
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+
+
+def aggregate(row: Row) -> dict[str, Any]:
+    """The table row of a combination (keys of :data:`COLUMNS`; None where a metric does not apply)."""
+    eps = row.episodes
+    out: dict[str, Any] = {key: None for key, _ in COLUMNS}
+    out.update(scenario=row.scenario, shield=row.shield, policy=row.policy, r=row.r, note=row.note)
+    out["episodes"] = len(eps)
+    if not eps:
+        return out
+    successes = [e["duration"] for e in eps if e["success"]]
+    out.update(
+        success_rate=len(successes) / len(eps),
+        collision_episodes=sum(e["collided"] for e in eps),
+        collision_agent_steps=sum(e["collision_agent_steps"] for e in eps),
+        min_distance=min(e["min_distance"] for e in eps),
+        time_to_goal=float(np.mean(successes)) if successes else None,
+        control_effort=float(np.mean([e["control_effort"] for e in eps])),
+        max_control_ratio=max(e["max_control_ratio"] for e in eps),
+    )
+    if row.shield != "none":
+        out["shield_rate"] = sum(e["shield_active_steps"] for e in eps) / sum(e["agent_steps"] for e in eps)
+    w = [e["w_increase"] for e in eps if e["w_increase"] is not None]
+    out["max_w_increase"] = max(w) if w else None
+    cert = [e["certified"] for e in eps if e["certified"] is not None]
+    out["certified"] = float(np.mean(cert)) if cert else None
+    return out
+
+
+def _cell(value: Any, empty: str) -> str:
+    if value is None:
+        return empty
+    if isinstance(value, float):
+        return "inf" if math.isinf(value) else f"{value:.4g}"
+    return str(value)
+
+
+def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The aggregated rows as a Markdown table ("—" where a metric does not apply)."""
+    lines = ["| " + " | ".join(h for _, h in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for row in rows:
+        lines.append("| " + " | ".join(_cell(row[k], MISSING).replace("|", "/") for k, _ in COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(rows: Sequence[Mapping[str, Any]], path: Path, keys: Sequence[str] | None = None) -> None:
+    """``rows`` as CSV with a header of ``keys`` (default: those of the first row); None is empty."""
+    keys = list(keys if keys is not None else rows[0])
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(keys)
+        for row in rows:
+            writer.writerow(["" if row[k] is None else row[k] for k in keys])
+
+
+def plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
+    """Bar charts of the rows that ran: success rate, share of episodes with a collision, and the
+    smallest pair distance against ``r`` (needs matplotlib; draws headless)."""
+    from lagav_env.figures import DPI, _matplotlib
+
+    Figure, FigureCanvasAgg = _matplotlib()
+    ran = [r for r in rows if r["episodes"]]
+    labels = [f"{r['scenario']} / {r['shield']} / {r['policy']}" for r in ran]
+    y = np.arange(len(ran))
+    fig = Figure(figsize=(12, 1.5 + 0.35 * max(len(ran), 1)), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3, sharey=True)
+    collision_share = [r["collision_episodes"] / r["episodes"] for r in ran]
+    for ax, values, title in (
+        (axes[0], [r["success_rate"] for r in ran], "success rate"),
+        (axes[1], collision_share, "episodes with a collision"),
+    ):
+        ax.bar_label(ax.barh(y, values, color="tab:blue" if ax is axes[0] else "tab:red"), fmt="%.2g")
+        ax.set_xlim(0, 1.15)
+        ax.set_title(title)
+    ratio = np.array([r["min_distance"] / r["r"] for r in ran])
+    ratio[~np.isfinite(ratio)] = np.nan  # a lone agent has no pair
+    bars = axes[2].barh(y, ratio, color=["tab:red" if v < 1 else "tab:green" for v in ratio])
+    axes[2].bar_label(bars, fmt="%.2g")
+    axes[2].set_xlim(0, 1.15 * max(np.nanmax(ratio, initial=1.0), 1.0))
+    axes[2].axvline(1.0, color="k", lw=1, ls="--")
+    axes[2].set_title("min pair distance / r")
+    axes[0].set_yticks(y, labels)
+    axes[0].invert_yaxis()
+    fig.savefig(path, dpi=DPI)
+
+
+def run_all(tasks: Sequence[Episode], workers: int, progress: bool = True) -> list[dict[str, Any]]:
+    """Every task's metrics, in the order of ``tasks``, with ``workers`` processes (1: this one).
+
+    Worker processes are started with ``spawn`` (safe with numba and threads, the same on every
+    platform); each episode builds its own environment and policy from its task alone, so the
+    results do not depend on ``workers``.
+    """
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress)
+    results = []
+    if workers == 1:
+        for task in tasks:
+            results.append(run_episode(task))
+            bar.update()
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            for result in pool.map(run_episode, tasks):
+                results.append(result)
+                bar.update()
+    bar.close()
+    return results
+
+
+def check_names(policies: Iterable[str], shields: Iterable[str], scenarios: Iterable[str]) -> None:
+    """Raise ``ValueError`` naming the allowed values for any unknown policy, shield or scenario."""
+    from lagav_env.scenarios import PRESETS
+
+    for name in policies:
+        check_policy_name(name)
+    for name in shields:
+        if name not in SHIELDS:
+            raise ValueError(f"unknown shield {name!r}; known: {list(SHIELDS)}")
+    for name in scenarios:
+        if name not in PRESETS:
+            raise ValueError(f"unknown scenario {name!r}; known: {sorted(PRESETS)}")
+
+
+def evaluate(
+    policies: Sequence[str],
+    shields: Sequence[str],
+    scenarios: Sequence[str],
+    episodes: int,
+    seed: int = 0,
+    overrides: Mapping[str, Any] | None = None,
+    max_cycles: int | None = None,
+    workers: int = 1,
+    progress: bool = True,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The table rows of every (scenario, shield, policy), in that nesting order, and the metrics
+    of every episode (:func:`run_episode`) behind them.
+
+    A combination whose policy raises :class:`~lagav_env.baselines.common.Unsupported` for its
+    environment is skipped, with the reason in ``note``.
+    """
+    check_names(policies, shields, scenarios)
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    settings = tuple(sorted((overrides or {}).items()))
+    rows: list[Row] = []
+    tasks: list[Episode] = []
+    owners: list[Row] = []
+    for scenario in dict.fromkeys(scenarios):
+        for shield in dict.fromkeys(shields):
+            env = make_env(scenario, shield, settings, max_cycles)
+            env.close()
+            for policy in dict.fromkeys(policies):
+                row = Row(scenario, shield, policy, r=env.scenario.params.r)
+                rows.append(row)
+                try:
+                    make_policy(policy, env, seed=seed)
+                except Unsupported as err:
+                    row.note = f"skipped: {err}"
+                    continue
+                for k in range(episodes):
+                    tasks.append(Episode(scenario, shield, policy, seed + k, settings, max_cycles))
+                    owners.append(row)
+    results = run_all(tasks, workers, progress)
+    for row, result in zip(owners, results, strict=True):
+        row.episodes.append(result)
+    return [aggregate(row) for row in rows], results
+
+
+def write_outputs(
+    rows: Sequence[Mapping[str, Any]], episodes: Sequence[Mapping[str, Any]], out: Path, header: str = ""
+) -> list[Path]:
+    """Write :data:`OUTPUTS` into ``out``: the table as Markdown (after ``header``) and CSV, its
+    plot, and one CSV line per episode (empty if every combination was skipped)."""
+    out.mkdir(parents=True, exist_ok=True)
+    md, table_csv, png, episodes_csv = (out / name for name in OUTPUTS)
+    md.write_text((header + "\n\n" if header else "") + markdown_table(rows))
+    write_csv(rows, table_csv, [k for k, _ in COLUMNS])
+    plot(rows, png)
+    if episodes:
+        write_csv(episodes, episodes_csv)
+    else:
+        episodes_csv.write_text("")
+    return [md, table_csv, png, episodes_csv]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``lagav evaluate``."""
+    from lagav_env.cli import _override
+
+    add = parser.add_argument
+    add(
+        "--policy",
+        action="append",
+        metavar="NAME",
+        help=f"one of {', '.join(POLICIES)}, or model:PATH (repeatable; default: analytic, naive, orca)",
+    )
+    add(
+        "--shield",
+        action="append",
+        metavar="MODE",
+        help=f"one of {', '.join(SHIELDS)} (repeatable; default: none)",
+    )
+    add("--scenario", action="append", metavar="PRESET", help="preset name (repeatable; default: circle)")
+    add(
+        "--set",
+        type=_override,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override or environment option for every scenario, e.g. --set N=6 (repeatable)",
+    )
+    add("--episodes", type=int, default=10, help="episodes per combination (default 10)")
+    add("--seed", type=int, default=0, help="episode k uses seed + k (default 0)")
+    add("--max-cycles", type=int, default=None, help="episode length in steps (default: the preset's)")
+    add(
+        "--workers",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="processes sharing the episodes (default min(2, cpu count)); the results do not depend on it",
+    )
+    add("--out", default="out/evaluate", help="output folder (default out/evaluate)")
+    add("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``lagav evaluate`` with parsed ``args``: evaluate, write the outputs, print the table."""
+    overrides = dict(args.set)
+    rows, episodes = evaluate(
+        args.policy or ["analytic", "naive", "orca"],
+        args.shield or ["none"],
+        args.scenario or ["circle"],
+        args.episodes,
+        args.seed,
+        overrides,
+        args.max_cycles,
+        args.workers,
+        progress=not args.quiet,
+    )
+    last = args.seed + args.episodes - 1
+    header = (
+        f"# lagav evaluate\n\n{args.episodes} episodes per row, seeds {args.seed}..{last}"
+        + (f", max_cycles {args.max_cycles}" if args.max_cycles else "")
+        + (f", overrides {overrides}" if overrides else "")
+    )
+    paths = write_outputs(rows, episodes, Path(args.out), header)
+    print(markdown_table(rows), end="")
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: ``python -m lagav_env.baselines.evaluate`` (the same as ``lagav evaluate``)."""
+    parser = argparse.ArgumentParser(prog="lagav evaluate", description=__doc__.split("\n")[0])
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except ValueError as err:
+        print(f"lagav evaluate: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
