@@ -60,6 +60,8 @@ class Certificate:
     min_initial_separation: float
     kinetic_part: float
     V0: float
+    #: What is certified: Prop. 4.3 for the law, or the tank shield's certificate.
+    name: str = "Prop. 4.3"
 
     @property
     def actuation_bounded(self) -> bool:
@@ -86,14 +88,16 @@ class Certificate:
 
     def report(self) -> str:
         """A short human-readable account."""
+        law = self.name == "Prop. 4.3"
+        form, energy = ("eq. (17)", "V") if law else ("tank form of eq. (17)", "W")
         lines = [
-            f"eq. (17): {self.eq17.lhs:.4f} < {self.eq17.rhs:.4f} ? {self.eq17.holds} "
+            f"{form}: {self.eq17.lhs:.4f} < {self.eq17.rhs:.4f} ? {self.eq17.holds} "
             f"(margin {self.eq17.margin:+.4f}; kinetic part {self.kinetic_part:.4f})",
-            f"sharp V(0) = {self.sharp.lhs:.4f} < {self.sharp.rhs:.4f} ? {self.sharp.holds} "
+            f"sharp {energy}(0) = {self.sharp.lhs:.4f} < {self.sharp.rhs:.4f} ? {self.sharp.holds} "
             f"(margin {self.sharp.margin:+.4f})",
         ]
         lines += [f"premise failed: {p}" for p in self.failed_premises]
-        verdict = "collision-free by Prop. 4.3" if self.collision_free else "NOT covered by Prop. 4.3"
+        verdict = f"collision-free by {self.name}" if self.collision_free else f"NOT covered by {self.name}"
         lines.append(f"verdict: {verdict}")
         return "\n".join(lines)
 
@@ -250,6 +254,7 @@ def tank_certificate(scenario: Scenario, tank_cap: np.ndarray) -> Certificate:
         min_initial_separation=min_sep,
         kinetic_part=kinetic,
         V0=W0,
+        name="the tank certificate",
     )
 
 
