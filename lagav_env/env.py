@@ -26,7 +26,7 @@ from lagav_env.sim import (
 )
 
 #: Default reward weights (see the class docstring).
-REWARD_WEIGHTS = {"progress": 1.0, "arrival": 10.0, "collision": 10.0, "effort": 0.01}
+REWARD_WEIGHTS = {"progress": 1.0, "arrival": 10.0, "collision": 10.0, "effort": 0.01, "time": 0.0}
 #: Environment options and their defaults; ``None`` takes the scenario preset's value.
 ENV_OPTIONS = {
     "dt": None,
@@ -87,8 +87,10 @@ class LagavParallelEnv(ParallelEnv):
 
     Per agent and step, with the weights ``reward_weights`` (defaults in ``REWARD_WEIGHTS``):
     ``progress * (d_prev - d) + arrival * [first arrival this step] - collision * cost
-    - effort * (||u_i|| / mu_i)^2 * dt``, where ``d`` is the distance to the goal; the arrival bonus
-    is paid once per episode and agent.
+    - effort * (||u_i|| / mu_i)^2 * dt - time * [not within arrival_tolerance now] * dt``, where
+    ``d`` is the distance to the goal; the arrival bonus is paid once per episode and agent. The
+    time cost (default weight 0) makes the whole swarm's arrival, which ends the episode, worth
+    hurrying to and staying at: without it an agent that has been paid its bonus may drift.
 
     ## Costs
 
@@ -302,6 +304,7 @@ class LagavParallelEnv(ParallelEnv):
             + w["arrival"] * newly
             - w["collision"] * cost
             - w["effort"] * effort
+            - w["time"] * ~arrived * self.dt
         )
         self._goal_dist = dist
         collided = bool(np.any(cost > 0))

@@ -219,3 +219,15 @@ def test_a_collision_before_the_episode_is_not_charged_to_its_first_step(swarm):
     assert pair_distance(env) == pytest.approx(3.9, rel=1e-9)
     assert [infos[a]["cost"] for a in env.possible_agents] == [0, 0]
     assert not any(term.values())
+
+
+def test_time_cost_charges_agents_away_from_their_goals():
+    """Agents at rest: the time cost is -time * dt for each agent outside arrival_tolerance, 0 inside."""
+    env = lagav_env.parallel_env("circle", N=3, reward_weights={"time": 2.0, "effort": 0.0})
+    env.reset(seed=0)
+    env._state.q[1] = env.scenario.goals[1]  # agent_1 already at its goal
+    env._goal_dist = env._goal_distances()
+    env._reached[1] = True  # its arrival bonus is already paid
+    _, rew, _, _, _ = env.step({a: np.zeros(2) for a in env.agents})
+    assert rew["agent_0"] == pytest.approx(-2.0 * env.dt, abs=1e-12)
+    assert rew["agent_1"] == pytest.approx(0.0, abs=1e-12)

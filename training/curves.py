@@ -1,0 +1,84 @@
+"""Learning curves of training runs, from their TensorBoard logs.
+
+    python -m training.curves runs/circle8_tank runs/circle8_setpoint runs/circle8_unshielded \
+        --out docs/learning_curves.png
+
+One line per run (labelled by its folder name) in three panels against agent-steps: the mean
+episode return per agent (``rollout/ep_rew_mean``), the share of episodes that ended with every
+agent at its goal and the share with a collision (``safety/success_rate``,
+``safety/episode_collision_rate``: over the episodes that ended in each rollout).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+#: (TensorBoard tag, panel title) of each panel.
+PANELS = (
+    ("rollout/ep_rew_mean", "mean episode return per agent"),
+    ("safety/success_rate", "episodes with every agent at its goal"),
+    ("safety/episode_collision_rate", "episodes with a collision"),
+)
+
+
+def read_scalars(run: Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(steps, values)`` of ``tag`` in the TensorBoard events under ``run`` (empty if absent)."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    steps, values = [], []
+    for events in sorted(run.glob("**/events.out.tfevents.*")):
+        acc = EventAccumulator(str(events), size_guidance={"scalars": 0})
+        acc.Reload()
+        if tag in acc.Tags()["scalars"]:
+            for event in acc.Scalars(tag):
+                steps.append(event.step)
+                values.append(event.value)
+    order = np.argsort(steps, kind="stable")
+    return np.asarray(steps)[order], np.asarray(values)[order]
+
+
+def plot_runs(runs: list[Path], out: Path, smooth: int = 5) -> Path:
+    """Draw :data:`PANELS` for ``runs`` into ``out`` (PNG); ``smooth``: moving-average window in rollouts."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(5 * len(PANELS), 3.6), constrained_layout=True)
+    for run in runs:
+        for ax, (tag, _) in zip(axes, PANELS, strict=True):
+            steps, values = read_scalars(run, tag)
+            if len(values) == 0:
+                continue
+            k = max(1, min(smooth, len(values)))
+            ax.plot(steps[k - 1 :], np.convolve(values, np.ones(k) / k, mode="valid"), label=run.name)
+    for ax, (_, title) in zip(axes, PANELS, strict=True):
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("agent-steps")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m training.curves", description=__doc__.split("\n")[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run folders (the --out of training.train)")
+    parser.add_argument("--out", type=Path, default=Path("docs/learning_curves.png"))
+    parser.add_argument("--smooth", type=int, default=5, help="moving average over this many rollouts")
+    args = parser.parse_args(argv)
+    missing = [str(r) for r in args.runs if not r.is_dir()]
+    if missing:
+        parser.error(f"not a run folder: {', '.join(missing)}")
+    print(f"wrote {plot_runs(args.runs, args.out, args.smooth)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
