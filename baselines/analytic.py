@@ -15,7 +15,7 @@ from lagav_env.baselines.common import (
     to_action,
 )
 from lagav_env.control.law import local_law
-from lagav_env.control.setpoint import deadlock_rotate, near_deadlock, setpoint_step
+from lagav_env.control.setpoint import deadlock_rotate, dissipation_budget, near_deadlock, setpoint_step
 from lagav_env.sim import MODE_LAW, kernel_config
 
 
@@ -106,7 +106,9 @@ class AnalyticPolicy(Baseline):
             if escape[i]:
                 deadlock_rotate(q_rel, self.qo_offset, i, ag.kappa_o[i], self.dt, scratch)
             else:
+                budget = dissipation_budget(
+                    speed_sq[i], ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], self.dt
+                )
                 setpoint_step(
-                    q_rel, self.qo_offset, i, zero, speed_sq[i], ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i],
-                    ag.kappa_o[i], ag.alpha[i], ag.beta[i], self.dt,
-                )  # fmt: skip
+                    q_rel, self.qo_offset, i, zero, budget, ag.kappa_o[i], ag.alpha[i], ag.beta[i], self.dt
+                )

@@ -36,7 +36,7 @@ from numba import njit
 
 from lagav_env.control.law import avoidance_sum, control_law
 from lagav_env.control.objective import objective_scale
-from lagav_env.control.setpoint import deadlock_rotate, near_deadlock, setpoint_step
+from lagav_env.control.setpoint import deadlock_rotate, dissipation_budget, near_deadlock, setpoint_step
 from lagav_env.params import SwarmParams
 from lagav_env.vehicles import acceleration, kinetic_energy, mass_times
 
@@ -319,10 +319,8 @@ def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tan
                 for k in range(n):
                     g[k] = goal[i, k] + tau * goal_vel[i, k]
                     gap += (g[k] - qo[i, k]) ** 2
-                moved = setpoint_step(
-                    q, qo, i, g, speed_sq, ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], ag.kappa_o[i],
-                    ag.alpha[i], ag.beta[i], dt,
-                )  # fmt: skip
+                budget = dissipation_budget(speed_sq, ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], dt)
+                moved = setpoint_step(q, qo, i, g, budget, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt)
                 held = math.sqrt(gap) * -math.expm1(-ag.kappa_o[i] * dt) - moved  # eq. (6)'s rate limit
                 if held > 1e-12 * (1.0 + math.sqrt(gap)):
                     window[i, SHIELD_ACTIVE] = 1.0

@@ -66,11 +66,18 @@ def budget_distance(d0, ce, alpha, beta, budget):
 
 
 @njit(cache=True)
-def setpoint_step(q, qo, i, goal, speed_sq, mubar, kappa, eps, kappa_o, alpha, beta, dt):
+def dissipation_budget(speed_sq, mubar, kappa, eps, dt):
+    """Eq. (6)'s budget for one step: ``eps kappa ||q'||^2 dt / mubar``, the share of the damping."""
+    return eps * kappa * speed_sq * dt / mubar
+
+
+@njit(cache=True)
+def setpoint_step(q, qo, i, goal, budget, kappa_o, alpha, beta, dt):
     """Discrete eq. (6): move agent ``i``'s set-point ``qo[i]`` (in place) toward ``goal`` over ``dt``.
 
     ``q`` (N, n) holds the positions after the step, ``goal`` (n,) the goal at the step's end and
-    ``speed_sq`` the ``||q_i'||^2`` that pays for the step. Returns the distance moved.
+    ``budget`` the increase of ``V^o`` the step may cause (:func:`dissipation_budget` for eq. (6);
+    the set-point shield's tank may add to it). Returns the distance moved.
     """
     n = q.shape[1]
     gap = 0.0
@@ -86,7 +93,6 @@ def setpoint_step(q, qo, i, goal, speed_sq, mubar, kappa, eps, kappa_o, alpha, b
         ce += c * (goal[k] - qo[i, k]) / gap
         d_sq += c * c
     d = math.sqrt(d_sq)
-    budget = eps * kappa * speed_sq * dt / mubar
     if ce < 0.0:
         # dV^o/dq^o . e = -slope c.e / d > 0: speed eps kappa ||q'||^2 / (mubar ||dV^o/dq^o||)
         step = budget / objective_slope(d, alpha, beta)
