@@ -62,12 +62,11 @@ def make_policy(name: str, env: Any, seed: int | np.random.Generator | None = No
         return POLICIES[name](env, seed=seed)
     path = name[len(MODEL_PREFIX) :]
     try:
-        from training import load_policy
+        from lagav_env.training import load_policy
     except ImportError as err:
         raise ValueError(
-            f"policy {name!r} needs training.load_policy, but the training package cannot be imported "
-            f"({err}); run from the repository's root, where training/ lives, with the 'train' extra "
-            "installed"
+            f"policy {name!r} needs lagav_env.training, which cannot be imported ({err}); install the "
+            "'train' extra: pip install 'lagav_env[train]'"
         ) from err
     try:
         act = load_policy(path, env)

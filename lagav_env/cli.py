@@ -174,6 +174,14 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_arguments(ev)
     ev.set_defaults(func=evaluate.run)
 
+    tr = sub.add_parser(
+        "train",
+        help="train PPO with parameter sharing from a TOML config (the train extra); lagav train -h",
+        add_help=False,
+    )
+    tr.add_argument("rest", nargs=argparse.REMAINDER)
+    tr.set_defaults(func=_train)
+
     cer = sub.add_parser("certify", help="evaluate Prop. 4.3's certificate for the Section VI example")
     cer.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_variant(cer)
@@ -181,7 +189,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _train(args: argparse.Namespace) -> int:
+    from lagav_env.training.train import main as train_main
+
+    return train_main(args.rest)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["train"]:  # its own parser, options and help included
+        return _train(argparse.Namespace(rest=argv[1:]))
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

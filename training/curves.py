@@ -1,6 +1,6 @@
 """Learning curves of training runs, from their TensorBoard logs.
 
-    python -m training.curves runs/circle8_tank runs/circle8_setpoint runs/circle8_unshielded \
+    python -m lagav_env.training.curves runs/circle8_tank runs/circle8_setpoint runs/circle8_unshielded \
         --out docs/learning_curves.png
 
 One line per run (labelled by its folder name) in three panels against agent-steps: the mean
@@ -60,6 +60,7 @@ def plot_runs(runs: list[Path], out: Path, smooth: int = 5) -> Path:
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("agent-steps")
         ax.grid(alpha=0.3)
+    axes[0].set_yscale("symlog", linthresh=10.0)  # collision penalties dwarf the task's returns early on
     axes[0].legend(fontsize=8)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
@@ -68,7 +69,9 @@ def plot_runs(runs: list[Path], out: Path, smooth: int = 5) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m training.curves", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m lagav_env.training.curves", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("runs", nargs="+", type=Path, help="run folders (the --out of training.train)")
     parser.add_argument("--out", type=Path, default=Path("docs/learning_curves.png"))
     parser.add_argument("--smooth", type=int, default=5, help="moving average over this many rollouts")

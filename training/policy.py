@@ -2,7 +2,7 @@
 
 A model folder (``training.train``'s ``--out``, or one of its ``checkpoints/step_*``) holds
 ``model.zip`` and, if observations were normalised, ``vecnormalize.pkl``; the zip carries the
-*policy spec* (:func:`training.envs.describe` of the training env plus the resolved configuration)
+*policy spec* (:func:`lagav_env.training.envs.describe` of the training env plus the resolved configuration)
 as the model attribute ``lagav_spec``.
 """
 

@@ -1,12 +1,12 @@
-"""``python -m training.train CONFIG [--set section.key=value ...] [--out DIR] [--resume]``: PPO on the swarm.
+"""``lagav train CONFIG [--set section.key=value ...] [--out DIR] [--resume]``: PPO on the swarm.
 
 One network acts for every agent (parameter sharing): each agent of each of ``run.n_envs`` copies
 of the (possibly shielded) environment is one slot of an SB3 VecEnv. The adapter is our own
-(:mod:`training.vec_env`): SuperSuit's SB3 stack cannot be seeded with these versions and drops
+(:mod:`lagav_env.training.vec_env`): SuperSuit's SB3 stack cannot be seeded with these versions and drops
 the truncation signal, as that module explains. ``env.view = "centralized"`` trains the Gymnasium
 view ``lagav/<Name>-v0`` (joint observation and action) with plain SB3 instead. Timesteps count
 SB3 samples: agent-steps under the parallel view, swarm steps under the centralized one. The
-configuration is described in :mod:`training.config`; ``configs/`` has examples.
+configuration is described in :mod:`lagav_env.training.config`; ``configs/`` has examples.
 
 The out folder (default ``runs/<config name>``):
 
@@ -15,7 +15,7 @@ The out folder (default ``runs/<config name>``):
                                      CONFIG repeats the run
 ``model.zip``, ``vecnormalize.pkl``  the final model, carrying its policy spec (layout, shield,
                                      spaces, configuration), and its normalisation statistics;
-                                     :func:`training.load_policy` reads them
+                                     :func:`lagav_env.training.load_policy` reads them
 ``checkpoints/step_<t>/``            the same files plus ``state.json`` every
                                      ``run.checkpoint_every`` timesteps and at the end;
                                      ``checkpoints/latest`` names the last complete one
@@ -239,7 +239,7 @@ def train(
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m training.train", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="lagav train", description=__doc__.split("\n")[0])
     parser.add_argument("config", nargs="?", help="TOML configuration (or a run's config.json)")
     parser.add_argument(
         "--set", action="append", default=[], metavar="SECTION.KEY=VALUE",

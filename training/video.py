@@ -1,6 +1,6 @@
-"""``python -m training.video MODEL --out x.gif``: a GIF (or MP4) of one episode of a trained policy.
+"""``python -m lagav_env.training.video MODEL --out x.gif``: a GIF (or MP4) of a trained policy.
 
-MODEL is a run folder or a model zip of :mod:`training.train`. The environment is the one the
+MODEL is a run folder or a model zip of :mod:`lagav_env.training.train`. The environment is the one the
 model was trained on (its saved ``[env]`` section; a centralized model acts in the parallel env
 of the same scenario), drawn by :func:`lagav_env.render.write_video`.
 """
@@ -18,7 +18,9 @@ from .policy import load_policy, saved_spec
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m training.video", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m lagav_env.training.video", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("model", help="run folder or model .zip")
     parser.add_argument("--out", default="out/policy.gif", help="output file, .gif or .mp4")
     parser.add_argument("--seed", type=int, default=0, help="reset seed (default 0)")

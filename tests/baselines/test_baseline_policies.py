@@ -257,8 +257,8 @@ def test_unknown_policy_and_unimportable_training_give_clear_errors(monkeypatch)
     env = make_env(N=2)
     with pytest.raises(ValueError, match=r"unknown policy 'ppo'; known: \['adv-centroid'.*model:PATH"):
         make_policy("ppo", env)
-    monkeypatch.setitem(sys.modules, "training", None)  # import training -> ImportError
-    with pytest.raises(ValueError, match="training package cannot be imported"):
+    monkeypatch.setitem(sys.modules, "lagav_env.training", None)  # import -> ImportError
+    with pytest.raises(ValueError, match=r"lagav_env\.training, which cannot be imported"):
         make_policy("model:runs/ppo.zip", env)
 
 
@@ -270,7 +270,7 @@ def test_model_policies_are_loaded_by_training_load_policy(monkeypatch):
         loaded.append(path)
         return lambda observations: {a: np.zeros(2, dtype=np.float32) for a in observations}
 
-    monkeypatch.setitem(sys.modules, "training", types.SimpleNamespace(load_policy=load_policy))
+    monkeypatch.setitem(sys.modules, "lagav_env.training", types.SimpleNamespace(load_policy=load_policy))
     policy = make_policy("model:runs/ppo", env)
     obs, _ = reset(env)
     policy.reset(obs)

@@ -13,10 +13,10 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 import lagav_env
-from training import load_policy
-from training.config import ConfigError, apply_set, resolve
-from training.train import main, train
-from training.vec_env import ParallelVecEnv
+from lagav_env.training import load_policy
+from lagav_env.training.config import ConfigError, apply_set, resolve
+from lagav_env.training.train import main, train
+from lagav_env.training.vec_env import ParallelVecEnv
 
 N = 3
 N_STEPS = 32
@@ -256,7 +256,7 @@ def test_adapter_seeds_and_marks_truncation():
 
 def test_video_of_a_trained_policy(trained, tmp_path):
     pytest.importorskip("imageio")
-    from training.video import main as video
+    from lagav_env.training.video import main as video
 
     assert video([str(trained), "--out", str(tmp_path / "x.gif"), "--steps", "6", "--every", "3"]) == 0
     assert (tmp_path / "x.gif").stat().st_size > 0
