@@ -17,6 +17,7 @@ collision agent-steps       sum over episodes and steps of the agents with ``cos
 min distance                smallest pair distance seen (min over episodes of ``min_distance``), m
 r                           the scenario's avoidance radius, m (a collision is a distance < r)
 time to goal                mean episode duration ``num_steps * dt`` over the successful ones, s
+final distance to goal      mean over agents and episodes of ``||q*_i - q_i||`` at the episode's end, m
 control effort              mean over agents and episodes of ``sum_steps control_ratio^2 dt``, s
 max u/mu                    largest ``control_ratio`` (``||u|| / mu`` before the actuator limit)
 shield rate                 share of agent-steps with ``shield_active`` ("—" without a shield)
@@ -43,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from lagav_env.baselines.common import Unsupported
+from lagav_env.baselines.common import Unsupported, read_observations
 from lagav_env.baselines.registry import POLICIES, check_policy_name, make_policy
 from lagav_env.shield import SHIELD_MODES, CertificateWarning
 
@@ -61,6 +62,7 @@ COLUMNS = (
     ("min_distance", "min distance (m)"),
     ("r", "r (m)"),
     ("time_to_goal", "time to goal (s)"),
+    ("final_goal_distance", "final distance to goal (m)"),
     ("control_effort", "control effort (s)"),
     ("max_control_ratio", "max u/mu"),
     ("shield_rate", "shield rate"),
@@ -102,9 +104,10 @@ def run_episode(task: Episode) -> dict[str, Any]:
     """Run one seeded episode to its end and return its metrics (see the module for their meaning).
 
     The keys are those of :class:`Episode` and ``steps``, ``success``, ``collided``,
-    ``collision_agent_steps``, ``min_distance``, ``duration`` (s), ``control_effort`` (mean over
-    agents), ``max_control_ratio``, ``shield_active_steps`` and ``agent_steps``,
-    ``w_increase`` and ``certified`` (None where the environment does not report them).
+    ``collision_agent_steps``, ``min_distance``, ``duration`` (s), ``final_goal_distance`` (m, mean
+    over agents), ``control_effort`` (mean over agents), ``max_control_ratio``,
+    ``shield_active_steps`` and ``agent_steps``, ``w_increase`` and ``certified`` (None where the
+    environment does not report them).
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CertificateWarning)  # recorded as "certified" instead
@@ -133,6 +136,7 @@ def run_episode(task: Episode) -> dict[str, Any]:
         if "w_increase" in per_agent[0]:
             w_increase = max(i["w_increase"] for i in per_agent)
     success = bool(terminations) and all(terminations.values()) and all(i["arrived"] for i in per_agent)
+    final_goal = read_observations(env, observations)["goal"]  # q*_i - q_i at the episode's end
     env.close()
     return {
         **asdict(task),
@@ -142,6 +146,7 @@ def run_episode(task: Episode) -> dict[str, Any]:
         "collision_agent_steps": int(collision_agent_steps),
         "min_distance": float(min_distance),
         "duration": env.num_steps * env.dt,
+        "final_goal_distance": float(np.linalg.norm(final_goal, axis=-1).mean()),
         "control_effort": float(effort.mean()),
         "max_control_ratio": max_ratio,
         "shield_active_steps": int(shield_steps) if task.shield != "none" else None,
@@ -178,6 +183,7 @@ def aggregate(row: Row) -> dict[str, Any]:
         collision_agent_steps=sum(e["collision_agent_steps"] for e in eps),
         min_distance=min(e["min_distance"] for e in eps),
         time_to_goal=float(np.mean(successes)) if successes else None,
+        final_goal_distance=float(np.mean([e["final_goal_distance"] for e in eps])),
         control_effort=float(np.mean([e["control_effort"] for e in eps])),
         max_control_ratio=max(e["max_control_ratio"] for e in eps),
     )
