@@ -25,8 +25,12 @@ additive   a force ``u^L_i = mu_i a_i``;             NONE: it bounds the force, 
 Actions are norm-saturated into the unit ball (the direction is kept). The proof sketches are in
 the README ("Shields"). Discrete time: the tank is debited with the work its force does in the
 integrator's own step and credited with the share ``refill`` of the damping's dissipation in that
-step (:func:`lagav_env.sim.tank_scale`); what remains is the O(dt) error of the avoidance term,
-which the sizing margin covers (``info["w_increase"]`` reports it). The set-point shield uses the
+step; the whole ``u^L`` is scaled by the largest ``s`` the tank can pay for
+(:func:`lagav_env.sim.tank_scale`; a braking ``u^L`` refills it). What remains, the O(dt) error
+of the avoidance term and the rare step in which the damping's discrete work is positive (the
+velocity reverses within the step) with an empty tank, floored at 0, shows in the measured
+``W``: the sizing margin must cover it, ``info["w_increase"]`` reports it, and ``certified``
+turns False if ``W(0)`` plus it ever reaches the barrier. The set-point shield uses the
 kernel's budgeted eq. (6) and its implicit objective term (``max_lyapunov_increase`` is 0 in the
 paper's run).
 
@@ -39,10 +43,12 @@ reports ``info[agent]["certified"] = False``. ``additive`` is never certified (a
 
 Observations gain, at the end of the base layout: ``setpoint`` (n,), ``q^o_i - q_i``, in set-point
 mode; ``tank`` (1,), the tank's fill ``T_i / Tbar_i``, in tank mode. ``info[agent]`` gains
-``shield_active`` (the shield overrode the policy at some kernel step: eq. (6) held the set-point
-back, the tank scaled ``u^L`` back, or the additive filter changed the force),
+``shield_active`` (the shield overrode the policy at some kernel step: eq. (6)'s rate limit held
+the set-point back from the waypoint, which is its normal operation; the tank scaled a non-zero
+``u^L`` back; the additive filter's avoidance term acted or its clip bound),
 ``shield_delta`` (the largest override: metres of set-point held back; ``(1 - s) ||u^L|| / mu``;
-``||u - u^L|| / mu``), ``certified``, ``w_increase`` (the largest ``W(t) - W(0)`` so far in the
+``||u - u^L|| / mu``), ``certified`` (the reset's certificate, and ``W`` has kept below the barrier since),
+``w_increase`` (the largest ``W(t) - W(0)`` so far in the
 episode, ``V`` of eq. (18) for the set-point shield: the discrete error the margin must cover),
 ``w_step_increase`` (the largest one-step increase) and, in tank mode, ``tank`` (the level).
 """
@@ -69,6 +75,7 @@ from lagav_env.sim import (
     MODE_TANK,
     SHIELD_ACTIVE,
     SHIELD_DELTA,
+    W_START,
     kernel_config,
 )
 
@@ -121,10 +128,10 @@ class ShieldedEnv(BaseParallelWrapper):
             raise ValueError(
                 "the additive shield has no guarantee, so strict=True cannot hold; use 'setpoint' or 'tank'"
             )
-        if not (isinstance(margin, (int, float)) and 0 <= margin < 1):
-            raise ValueError(f"margin must lie in [0, 1), got {margin!r}")
-        if not (isinstance(refill, (int, float)) and 0 <= refill <= 1):
-            raise ValueError(f"refill must lie in [0, 1] (the rho of DESIGN.md 4(b)), got {refill!r}")
+        if not (isinstance(margin, (int, float)) and 0 < margin < 1):
+            raise ValueError(
+                f"margin must lie in (0, 1): it covers the discrete increase of W, got {margin!r}"
+            )
         if mode != "setpoint" and waypoint_range is not None:
             raise ValueError("waypoint_range applies to the 'setpoint' shield only")
         if mode != "tank" and tank_size is not None:
@@ -192,7 +199,11 @@ class ShieldedEnv(BaseParallelWrapper):
             self.certificate = tank_certificate(scenario, self.tank_cap)
         self.certified = self.certificate is not None and self.certificate.collision_free
         if self.shield_mode != "additive" and not self.certified:
-            self._report_uncertified()
+            self._report_uncertified(
+                f"the certificate does not hold for this initial state (failed: "
+                f"{', '.join(self.certificate.failed_premises) or 'the barrier inequality'}; W(0) = "
+                f"{self.certificate.V0:.4f} against the barrier {self.certificate.sharp.rhs:.4f})"
+            )
         return self._observe(observations), {a: {**infos[a], "certified": self.certified} for a in infos}
 
     def step(self, actions: Mapping[str, Any]):
@@ -206,6 +217,13 @@ class ShieldedEnv(BaseParallelWrapper):
             env._advance(self._cfg, u_ext=self.force_scale[:, None] * a, tank_cap=self.tank_cap)
         observations, rewards, terminations, truncations, infos = env._conclude()
         window, diag = env._diag.window, env._diag.diag
+        if self.certified and diag[W_START] + diag[MAX_EXCESS] >= self.certificate.sharp.rhs:
+            self.certified = False  # the discrete increase of W used up the margin
+            self._report_uncertified(
+                f"W(0) = {diag[W_START]:.4f} plus its discrete increase {diag[MAX_EXCESS]:.4g} reached "
+                f"the barrier {self.certificate.sharp.rhs:.4f} at t = {env._state.t:.2f} s; enlarge margin "
+                "or shorten dt"
+            )
         for agent, info in infos.items():
             i = env.agent_name_mapping[agent]
             info["shield_active"] = bool(window[i, SHIELD_ACTIVE] > 0)
@@ -224,20 +242,15 @@ class ShieldedEnv(BaseParallelWrapper):
             return self._tank_size.copy()
         try:
             return size_tanks(scenario, self.margin)
-        except ValueError as err:  # reported by the certificate of empty tanks
-            if self.strict:
-                raise
-            warnings.warn(f"tank shield: {err}; tanks left empty", CertificateWarning, stacklevel=3)
+        except ValueError as err:
+            self._report_uncertified(f"{err}; tanks left empty")
             return np.zeros(scenario.params.N)
 
-    def _report_uncertified(self) -> None:
-        failed = ", ".join(self.certificate.failed_premises) or "the barrier inequality"
-        message = (
-            f"{self.shield_mode} shield: the certificate does not hold for this initial state "
-            f"(failed: {failed}; W(0) = {self.certificate.V0:.4f} against the barrier "
-            f"{self.certificate.sharp.rhs:.4f}); the episode runs without a proof"
-        )
+    def _report_uncertified(self, why: str) -> None:
+        """``strict``: end the episode and raise; otherwise warn once (``info["certified"]`` tells)."""
+        message = f"{self.shield_mode} shield: {why}; the episode runs without a proof"
         if self.strict:
+            self.env.agents = []  # no step of an unproved episode
             raise ValueError(message)
         if not self._warned:
             warnings.warn(message + " (warned once; see info['certified'])", CertificateWarning, stacklevel=3)

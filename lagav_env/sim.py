@@ -119,9 +119,10 @@ def tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt):
     ``dv = dt M^{-1} u^L``). The tank pays the work of ``s u^L`` and is refilled by the share
     ``refill`` of the damping's dissipation, both over the integrator's own step (DESIGN.md 4(b)):
     ``spend(s) = dt / mubar [s u^L - refill kappa v] . (v + v+(s)) / 2``, a quadratic
-    ``a s^2 + b s + c`` with ``a >= 0``. Returns 1 if ``spend(1) <= level``, else the root of
-    ``spend(s) = level`` in [0, 1) (0 when even ``s = 0`` overdraws, which only a damping that
-    adds energy can do).
+    ``a s^2 + b s + c`` with ``a >= 0``. Returns 1 if ``spend(1) <= level``, else the largest root
+    of ``spend(s) = level`` in [0, 1): the affordable scales form an interval, which may start
+    above 0 when ``s = 0`` overdraws (the damping's discrete work is positive when the velocity
+    reverses within the step) and a braking ``u^L`` pays that back; 0 when no scale is affordable.
     """
     a = 0.0
     b = 0.0
@@ -136,11 +137,15 @@ def tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt):
     c = c * dt / mubar - level
     if a + b + c <= 0.0:
         return 1.0
-    if c >= 0.0:
-        return 0.0
     if a > 0.0:
-        return (-b + math.sqrt(max(b * b - 4.0 * a * c, 0.0))) / (2.0 * a)
-    return -c / b  # f(0) < 0 < f(1) and f linear: b > 0
+        disc = b * b - 4.0 * a * c  # >= 0 when f(0) = c <= 0
+        root = (-b + math.sqrt(max(disc, 0.0))) / (2.0 * a)  # the larger root
+        if c > 0.0 and (b >= 0.0 or disc < 0.0 or root >= 1.0):  # f > 0 on all of [0, 1]
+            return 0.0
+        return root  # below 1, since f(1) > 0
+    if c > 0.0:  # f linear and f(0) > 0, f(1) > 0
+        return 0.0
+    return -c / b  # f(0) <= 0 < f(1) and f linear: b > 0
 
 
 @njit(cache=True)
@@ -150,6 +155,16 @@ def _swarm_energy(q, v, tank, ag, pair_sum):
     for i in range(q.shape[0]):
         W += tank[i] + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
     return W
+
+
+@njit(cache=True)
+def tank_energy(q, v, tank, ag, cfg):
+    """``W`` of the tank shield at one state: :func:`_swarm_energy` with ``V^a`` summed over pairs."""
+    N, n = q.shape
+    pair_sum = avoidance_sum(
+        q, cfg.R, cfg.h, cfg.r, np.empty((N, n)), np.empty(N), np.empty(N, dtype=np.int64)
+    )
+    return _swarm_energy(q, v, tank, ag, pair_sum)
 
 
 @njit(cache=True)
@@ -270,7 +285,7 @@ def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tan
                         acc[k] = dt * (uoi[k] - acc[k])
                     s = tank_scale(v_old, v_free, acc, uL, ag.kappa[i], ag.mubar[i], cfg.refill, tank[i], dt)
                     delta = (1.0 - s) * _norm(uL) / ag.mu[i]
-                    if s < 1.0:
+                    if delta > 0.0:
                         window[i, SHIELD_ACTIVE] = 1.0
                     for k in range(n):
                         ui[k] += s * uL[k]
@@ -287,10 +302,12 @@ def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tan
                     ui[k] /= ratio
                 counts[i, 0] += 1
             if mode == MODE_ADDITIVE:
+                avoid = 0.0
                 for k in range(n):
                     g[k] = ui[k] - uL[k]
+                    avoid += ua[i, k] ** 2
                 delta = _norm(g) / ag.mu[i]
-                if delta > 0.0:
+                if avoid > 0.0 or ratio > 1.0:  # the avoidance term acted or the clip bound
                     window[i, SHIELD_ACTIVE] = 1.0
             if shielded_force:
                 window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], delta)
@@ -334,6 +351,9 @@ def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tan
         W = _swarm_energy(q, v, tank, ag, avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close))
     if law or shielded_force:
         diag[MAX_EXCESS] = max(diag[MAX_EXCESS], W - diag[W_START])
+        if W - diag[V_LAST] > diag[MAX_DV]:  # the call's last step (the next call sees it again)
+            diag[MAX_DV] = W - diag[V_LAST]
+            diag[MAX_DV_T] = t - dt
     _note_distances(nearest, close, t, diag, window)
 
 

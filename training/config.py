@@ -171,8 +171,9 @@ SCHEMA: dict[str, dict[str, tuple[Any, Check]]] = {
     },
 }
 
-#: Keys that may differ between a run and its ``--resume`` (they change neither the result so far
-#: nor how it goes on, only where it stops and what is shown).
+#: Keys that may differ between a run and its ``--resume``: they change neither the result so far
+#: nor, with the default constant learning rate, how it goes on (a ``"linear"`` schedule decays
+#: toward the new total from the resumed step on), only where it stops and what is shown.
 RESUMABLE = frozenset({"run.total_timesteps", "run.progress_bar"})
 
 

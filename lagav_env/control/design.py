@@ -23,6 +23,7 @@ from lagav_env.control.avoidance import avoidance_value
 from lagav_env.params import SwarmParams
 from lagav_env.scenario import Scenario, pair_distances
 from lagav_env.sim import evaluate, kernel_config
+from lagav_env.sim import tank_energy as sim_tank_energy
 
 
 @dataclass(frozen=True)
@@ -217,9 +218,10 @@ def size_alpha(scenario: Scenario, form: str = "eq17", margin: float = 0.1) -> f
 
 
 def tank_energy(params: SwarmParams, q: np.ndarray, v: np.ndarray, tank: np.ndarray) -> float:
-    """``W`` of the tank shield at one state (avoidance + tanks + kinetic energies / mubar)."""
-    V_law = lyapunov(params, q, v, q)  # q^o = q: V^o = 0, so this is V^a + sum KE / mubar
-    return V_law + float(np.sum(tank))
+    """``W`` of the tank shield at one state (avoidance + tanks + kinetic energies / mubar), from
+    the simulation kernel's own evaluation."""
+    tank = np.asarray(tank, dtype=float)
+    return float(sim_tank_energy(q, v, tank, params.kernel, kernel_config(params)))
 
 
 def tank_certificate(scenario: Scenario, tank_cap: np.ndarray) -> Certificate:

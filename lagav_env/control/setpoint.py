@@ -76,8 +76,8 @@ def setpoint_step(q, qo, i, goal, budget, kappa_o, alpha, beta, dt):
     """Discrete eq. (6): move agent ``i``'s set-point ``qo[i]`` (in place) toward ``goal`` over ``dt``.
 
     ``q`` (N, n) holds the positions after the step, ``goal`` (n,) the goal at the step's end and
-    ``budget`` the increase of ``V^o`` the step may cause (:func:`dissipation_budget` for eq. (6);
-    the set-point shield's tank may add to it). Returns the distance moved.
+    ``budget`` the increase of ``V^o`` the step may cause (:func:`dissipation_budget` for eq. (6)).
+    Returns the distance moved.
     """
     n = q.shape[1]
     gap = 0.0

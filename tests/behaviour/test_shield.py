@@ -21,13 +21,13 @@ from lagav_env.shield import DEFAULT_MARGIN, CertificateWarning
 
 ADVERSARIES = ("adv-nearest", "adv-centroid", "adv-random")
 CASES = {
-    "circle12": ("circle", {"N": 12}),
-    "circle24": ("circle", {"N": 24}),
+    "circle12": ("circle", {"N": 12, "jitter": 1.0}),
+    "circle24": ("circle", {"N": 24, "jitter": 1.0}),
     "random": ("random", {"N": 20}),
     "crossing": ("crossing", {"N": 12}),
     "sphere3d": ("sphere3d", {"N": 12}),
     # actuation to spare: large forces, where a careless discrete tank leaks energy
-    "circle12-strong": ("circle", {"N": 12, "mu": 1000.0, "kappa": 1.0}),
+    "circle12-strong": ("circle", {"N": 12, "jitter": 1.0, "mu": 1000.0, "kappa": 1.0}),
 }
 
 
@@ -116,6 +116,8 @@ def test_uncertified_start_warns_once_or_raises_when_strict():
     strict = lagav_env.shield(lagav_env.parallel_env("paper12"), "setpoint", strict=True)
     with pytest.raises(ValueError, match=r"eq\. \(17\)"):
         strict.reset(seed=0)
+    with pytest.raises(RuntimeError, match="finished episode"):  # no step of an unproved episode
+        strict.step({a: np.zeros(2) for a in strict.possible_agents})
     too_big = lagav_env.shield(lagav_env.parallel_env("circle", N=6), "tank", tank_size=10.0, strict=True)
     with pytest.raises(ValueError, match="tank form of eq"):
         too_big.reset(seed=0)
@@ -151,3 +153,18 @@ def test_bad_input_is_rejected_with_what_is_allowed():
         infos["agent_0"]["control_ratio"]
         <= params.mubar[0] * params.agents[0].beta / params.agents[0].mu + 1e-9
     )
+
+
+def test_certified_turns_false_when_the_discrete_increase_uses_up_the_margin():
+    """A margin far below the measured discrete increase of W: the proof lapses, and the shield says so."""
+    env = lagav_env.parallel_env("circle", N=12, jitter=1.0, mu=1000.0, kappa=1.0, max_cycles=150)
+    env = lagav_env.shield(env, "tank", margin=1e-9)
+    obs, infos = env.reset(seed=0)
+    assert infos["agent_0"]["certified"]
+    policy = make_policy("adv-centroid", env, seed=0)
+    with pytest.warns(CertificateWarning, match="reached the barrier"):
+        while env.agents and infos["agent_0"]["certified"]:
+            obs, _, _, _, infos = env.step(policy(obs))
+    assert not infos["agent_0"]["certified"] and infos["agent_0"]["w_increase"] > 1e-9
+    with pytest.raises(ValueError, match=r"margin must lie in \(0, 1\)"):
+        lagav_env.shield(lagav_env.parallel_env("circle", N=3), "tank", margin=0.0)

@@ -75,24 +75,33 @@ def test_the_objective_force_is_projected_into_mubar_beta():
     assert diag.window[0, 1] == pytest.approx(params.mubar[0] / 100.0)
 
 
-@pytest.mark.parametrize("level", [0.0, 1e-4, 3e-3, 1.0])
-def test_tank_scale_is_the_largest_affordable_scale(level):
-    v = np.array([0.5, 0.2])
-    dt, kappa, mubar, refill = 0.01, 2.0, 3.0, 0.4
-    uL = np.array([4.0, -1.0])
-    v_free = v + dt * (-kappa * v) / 1.5
-    dv = dt * uL / 1.5
+@pytest.mark.parametrize("seed", range(150))
+def test_tank_scale_is_the_largest_affordable_scale(seed):
+    """Random states, forces and levels, braking and velocity reversals included: the returned s is
+    affordable (or 0 when nothing is) and no larger s on a fine grid is."""
+    rng = np.random.default_rng(seed)
+    dt, mubar, m = 0.01, rng.uniform(0.5, 5.0), rng.uniform(0.5, 3.0)
+    kappa, refill = rng.uniform(0.5, 5.0), rng.choice([0.0, 0.5, 1.0])
+    v = rng.normal(0, 2, 2)
+    base = rng.normal(0, 200, 2)  # avoidance and damping: large enough to reverse v within a step
+    v_free = v + dt * (base - kappa * v) / m
+    uL = rng.normal(0, 50, 2)
+    dv = dt * uL / m
+    level = rng.choice([0.0, 1e-6, 1e-4, 1e-2, 1.0])
 
     def spend(s):
-        v_new = v_free + s * dv
-        return dt / mubar * (s * uL - refill * kappa * v) @ (v + v_new) / 2
+        return dt / mubar * (s * uL - refill * kappa * v) @ (v + v_free + s * dv) / 2
 
     s = tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt)
     assert 0.0 <= s <= 1.0
-    if s < 1.0:
-        assert spend(s) == pytest.approx(level, abs=1e-15)
+    grid = np.linspace(0.0, 1.0, 2001)
+    affordable = grid[[spend(x) <= level + 1e-15 for x in grid]]
+    if s > 0.0 or spend(0.0) <= level:
+        assert spend(s) <= level + 1e-12
+    if len(affordable):
+        assert s >= affordable.max() - 1e-3
     else:
-        assert spend(1.0) <= level
+        assert s == 0.0
 
 
 def test_terrain_vehicle_accounting_is_first_order():
