@@ -86,8 +86,9 @@ SHIELD_MODES = {
 }
 #: Default share of the damping's dissipation that refills a tank (DESIGN.md 4(b)'s rho). With 1,
 #: W is constant in continuous time (still W(t) <= W(0)): a tank gets back what the damping takes
-#: from the motion it paid for, so agents can travel any distance on a fixed budget. Below 1 every
-#: metre drains the tank (measured: at 0.9 the circle N = 8 swap with mu = 200 stalls mid-way).
+#: from the motion it paid for, so agents can travel any distance on a fixed budget; below 1 every
+#: metre drains it. Measured (one agent, the tank of the N = 8 circle, mu = 200 N, kappa = 1, 40 m
+#: to go): 0.5 stalls after 18 m, 0.9 arrives with a third of its tank left, 1 with all of it.
 DEFAULT_REFILL = 1.0
 #: Default relative margin of the certificate (covers the discrete increase of W).
 DEFAULT_MARGIN = 0.1
