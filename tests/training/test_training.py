@@ -13,6 +13,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 import lagav_env
+from lagav_env.cli import main as lagav_main
 from lagav_env.training import load_policy
 from lagav_env.training.config import ConfigError, apply_set, resolve
 from lagav_env.training.train import main, train
@@ -217,6 +218,10 @@ def test_cli_reports_config_errors(tmp_path, capsys):
     config.write_text('[ppo]\ngamma = 2.0\n[env]\nscenario = "circle"\n')
     assert main([str(config), "--out", str(tmp_path / "run")]) == 2
     assert "ppo.gamma" in capsys.readouterr().err
+    # the same through the lagav command, which hands everything after "train" to this parser
+    assert lagav_main(["train", str(config), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert "lagav train: error" in err and "ppo.gamma" in err
 
 
 def test_shielded_and_centralized_runs_load(tmp_path):
