@@ -64,7 +64,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils import BaseParallelWrapper
 
-from lagav_env.control.design import Certificate, certify, size_tanks, tank_certificate
+from lagav_env.control.design import Certificate, certify, size_tanks, tank_certificate, tank_sizes
 from lagav_env.env import LagavParallelEnv
 from lagav_env.sensing import ObservationLayout
 from lagav_env.sim import (
@@ -148,7 +148,7 @@ class ShieldedEnv(BaseParallelWrapper):
             self.waypoint_range = _positive(
                 "waypoint_range", params.R if waypoint_range is None else waypoint_range
             )
-        self._tank_size = None if tank_size is None else _tank_size(tank_size, params.N)
+        self._tank_size = None if tank_size is None else tank_sizes(params, tank_size)
         kernel_mode = {"setpoint": MODE_LAW, "tank": MODE_TANK, "additive": MODE_ADDITIVE}[mode]
         self._cfg = kernel_config(params, env.method, kernel_mode, self.refill)
         #: Newtons per unit of action, per agent, in the force modes (None for setpoint).
@@ -295,15 +295,3 @@ def _positive(name: str, value: Any) -> float:
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
     return value
-
-
-def _tank_size(value: Any, N: int) -> np.ndarray:
-    try:
-        sizes = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        sizes = np.empty(0)
-    if sizes.ndim == 0:
-        sizes = np.full(N, float(sizes))
-    if sizes.shape != (N,) or not np.all(np.isfinite(sizes)) or np.any(sizes < 0):
-        raise ValueError(f"tank_size must be one number or {N} numbers, finite and >= 0, got {value!r}")
-    return sizes

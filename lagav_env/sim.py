@@ -128,7 +128,7 @@ def tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt):
     b = 0.0
     c = 0.0
     for k in range(v.shape[0]):
-        mean = v[k] + 0.5 * (v_free[k] - v[k])  # (v + v_free) / 2
+        mean = 0.5 * (v[k] + v_free[k])
         a += 0.5 * uL[k] * dv[k]
         b += uL[k] * mean - 0.5 * refill * kappa * v[k] * dv[k]
         c -= refill * kappa * v[k] * mean
@@ -207,8 +207,9 @@ def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tan
     moves through (every step's end, ``t0 < t <= t0 + n dt``), its smallest distance to another
     agent (``NEAREST``) and the most agents inside its avoidance region at once (``MAX_CLOSE``),
     and over its steps its largest ``||u_i|| / mu_i`` before the actuator limit (``MAX_RATIO``),
-    whether the shield overrode the policy (``SHIELD_ACTIVE``: the tank scaled ``u^L`` back, the
-    additive filter changed ``u_ext``, or eq. (6) held the set-point back) and by how much at most
+    whether the shield overrode the policy (``SHIELD_ACTIVE``: the tank scaled a non-zero ``u^L``
+    back, the additive filter's avoidance term acted or its clip bound, or eq. (6) held the
+    set-point back) and by how much at most
     (``SHIELD_DELTA``: ``(1 - s) ||u^L|| / mu``; ``||u - u_ext|| / mu``; metres held back); the caller
     resets it. The distances of the state the call starts from are not counted (see
     :meth:`Diagnostics.note_state` for a run's initial state).

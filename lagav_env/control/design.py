@@ -103,6 +103,21 @@ class Certificate:
         return "\n".join(lines)
 
 
+def _start_premises(params: SwarmParams, q: np.ndarray, speeds: np.ndarray) -> tuple[float, dict[str, bool]]:
+    """The smallest initial pair distance, and the premises every certificate shares: the radii,
+    the damping of eq. (3), separation >= R (for eq. (17)) and Prop. 4.3(ii)'s actuation premises."""
+    min_sep = float(pair_distances(q).min()) if params.N > 1 else math.inf
+    return min_sep, {
+        "r <= h < R": params.r <= params.h < params.R,
+        "kappa > gamma lam_hi / lam_lo": all(
+            a.kappa > a.vehicle.gamma * a.vehicle.lam_hi / a.vehicle.lam_lo for a in params.agents
+        ),
+        "initial separation >= R": min_sep >= params.R,
+        "initial speeds <= eta": bool(np.all(speeds <= params.eta)),
+        "mubar from a valid neighbour bound": bool(np.all(params.mubar <= params.mubar_valid * (1 + 1e-12))),
+    }
+
+
 def barrier(params: SwarmParams) -> float:
     """Right side of eq. (17): ``V^a`` at distance ``r``, ``(R + h)/2 - r``."""
     return avoidance_value(params.r, params.R, params.h)
@@ -134,18 +149,9 @@ def certify(scenario: Scenario, eta0: np.ndarray | None = None) -> Certificate:
     kinetic = float(kinetic_terms(params, eta0).sum())
     eq17 = Inequality(float(params.column("alpha").sum()) + kinetic, rhs)
     V0 = lyapunov(params, state.q, state.v, state.qo)
-    min_sep = float(pair_distances(state.q).min()) if params.N > 1 else math.inf
-    premises = {
-        "r <= h < R": params.r <= params.h < params.R,
-        "kappa > gamma lam_hi / lam_lo": all(
-            a.kappa > a.vehicle.gamma * a.vehicle.lam_hi / a.vehicle.lam_lo for a in params.agents
-        ),
-        "initial separation >= R": min_sep >= params.R,
-        "initial speeds <= eta0": bool(np.all(speeds <= eta0 + 1e-12)),
-        "initial speeds <= eta": bool(np.all(speeds <= params.eta)),
-        "mubar from a valid neighbour bound": bool(np.all(params.mubar <= params.mubar_valid * (1 + 1e-12))),
-        "eq. (17)": eq17.holds,
-    }
+    min_sep, premises = _start_premises(params, state.q, speeds)
+    premises["initial speeds <= eta0"] = bool(np.all(speeds <= eta0 + 1e-12))
+    premises["eq. (17)"] = eq17.holds
     failed = tuple(name for name, ok in premises.items() if not ok)
     return Certificate(
         eq17=eq17,
@@ -232,22 +238,16 @@ def tank_certificate(scenario: Scenario, tank_cap: np.ndarray) -> Certificate:
     form ``W(0) < (R + h)/2 - r``. The actuation premises are those of Prop. 4.3(ii).
     """
     params = scenario.params
-    tank_cap = _tank_sizes(params, tank_cap)
+    tank_cap = tank_sizes(params, tank_cap)
     state = scenario.initial_state()
     rhs = barrier(params)
-    kinetic = float(kinetic_terms(params, np.linalg.norm(state.v, axis=1)).sum())
-    W0 = tank_energy(params, state.q, state.v, tank_cap)
-    min_sep = float(pair_distances(state.q).min()) if params.N > 1 else math.inf
     speeds = np.linalg.norm(state.v, axis=1)
+    kinetic = float(kinetic_terms(params, speeds).sum())
+    W0 = tank_energy(params, state.q, state.v, tank_cap)
     eq17 = Inequality(float(tank_cap.sum()) + kinetic, rhs)
-    premises = {
-        "r <= h < R": params.r <= params.h < params.R,
-        "initial separation >= R": min_sep >= params.R,
-        "initial speeds <= eta0": True,  # eta0 are the actual speeds
-        "initial speeds <= eta": bool(np.all(speeds <= params.eta)),
-        "mubar from a valid neighbour bound": bool(np.all(params.mubar <= params.mubar_valid * (1 + 1e-12))),
-        "tank form of eq. (17)": eq17.holds,
-    }
+    min_sep, premises = _start_premises(params, state.q, speeds)
+    premises["initial speeds <= eta0"] = True  # eta0 are the actual speeds
+    premises["tank form of eq. (17)"] = eq17.holds
     return Certificate(
         eq17=eq17,
         sharp=Inequality(W0, rhs),
@@ -282,8 +282,14 @@ def size_tanks(scenario: Scenario, margin: float = 0.1) -> np.ndarray:
     return np.full(params.N, (budget - spent) / params.N)
 
 
-def _tank_sizes(params: SwarmParams, tank_cap) -> np.ndarray:
-    tank_cap = np.asarray(tank_cap, dtype=float)
-    if tank_cap.shape != (params.N,) or not np.all(np.isfinite(tank_cap)) or np.any(tank_cap < 0):
-        raise ValueError(f"tank sizes must be {params.N} finite numbers >= 0, got {tank_cap!r}")
-    return tank_cap
+def tank_sizes(params: SwarmParams, value) -> np.ndarray:
+    """Tank sizes (N,) from one number or N, checked finite and >= 0 (``ValueError`` otherwise)."""
+    try:
+        sizes = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        sizes = np.empty(0)
+    if sizes.ndim == 0:
+        sizes = np.full(params.N, float(sizes))
+    if sizes.shape != (params.N,) or not np.all(np.isfinite(sizes)) or np.any(sizes < 0):
+        raise ValueError(f"tank sizes must be {params.N} numbers or one, finite and >= 0, got {value!r}")
+    return sizes
