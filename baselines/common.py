@@ -100,9 +100,8 @@ def to_action(env: Any, force: np.ndarray | None = None, waypoint: np.ndarray | 
         Plain or shielded environment; its ``shield_mode`` says what an action means.
     force : (N, n) array, optional
         Desired force in newtons (in ``"tank"`` / ``"additive"`` mode: the objective force), for
-        the force modes: ``a = sat(force / force_scale)`` (``sat_mu(force)`` for
-        ``action_mode="newton"``), so a force beyond the :func:`force_budget` keeps its direction
-        at the full budget.
+        the force modes: ``a = sat(force, force_limit) / force_scale``, so a force beyond the
+        budget ``env.force_limit`` keeps its direction at the full budget.
     waypoint : (N, n) array, optional
         Desired waypoint offset ``q^w_i - q_i`` in metres, for ``"setpoint"`` mode:
         ``a = sat(waypoint / waypoint_range)``, so a farther waypoint is moved to full range along
@@ -131,30 +130,16 @@ def to_action(env: Any, force: np.ndarray | None = None, waypoint: np.ndarray | 
                 f"shield mode {mode!r} takes forces; this policy gives waypoints. Use it with the "
                 "'setpoint' shield."
             )
-        budget = force_budget(env)[:, None]
-        action = saturate(np.asarray(force, dtype=float) / budget)
-        if _takes_newtons(env):
-            action = action * budget
+        action = saturate(np.asarray(force, dtype=float), env.force_limit) / env.force_scale[:, None]
     action = action.astype(np.float32)
     return {a: action[i] for i, a in enumerate(env.possible_agents)}
 
 
 def full_toward(env: Any, direction: np.ndarray) -> ActionDict:
-    """The largest intent along ``direction`` (N, n): the full :func:`force_budget` in the force
+    """The largest intent along ``direction`` (N, n): the full ``env.force_limit`` in the force
     modes, a waypoint at full range (``waypoint_range``) in set-point mode; zero rows give zero
     actions."""
     direction = unit(np.asarray(direction, dtype=float))
     if env.shield_mode == "setpoint":
         return to_action(env, waypoint=direction * env.waypoint_range)
-    return to_action(env, force=direction * force_budget(env)[:, None])
-
-
-def force_budget(env: Any) -> np.ndarray:
-    """The largest force (N,) in newtons an action can ask for in a force mode: ``env.force_scale``
-    (the force of a unit action), or ``mu`` where the action is the force itself (the plain
-    environment's ``action_mode="newton"``, whose ``force_scale`` is 1)."""
-    return np.asarray(env.unwrapped.mu if _takes_newtons(env) else env.force_scale, dtype=float)
-
-
-def _takes_newtons(env: Any) -> bool:
-    return env.shield_mode is None and env.unwrapped.action_mode == "newton"
+    return to_action(env, force=direction * env.force_limit[:, None])

@@ -48,7 +48,7 @@ class ORCAPolicy(Baseline):
     ``k_i = lam_lo_i / dt``, which removes the tracking error in one step when it does not
     saturate (deadbeat for a double integrator; a heavier direction of ``M(q)`` is merely
     slower), ``sat_F`` the norm saturation at the mode's force budget
-    (:func:`~lagav_env.baselines.common.force_budget`). In ``"tank"`` / ``"additive"`` mode
+    (``env.force_limit``). In ``"tank"`` / ``"additive"`` mode
     this is the objective force the shield adds its avoidance and damping to. Set-point mode:
     the waypoint ``waypoint_range v_orca / max_speed`` (full range at full speed).
 

@@ -15,7 +15,7 @@ class NaiveGoalSeeker(Baseline):
     Force modes: ``u_i = sat_F(lam_i (omega^2 g_i - 2 omega v_i))`` with ``g_i = q*_i - q_i`` and
     ``v_i = q_i'`` read from the observation, ``lam_i`` the vehicle's largest inertia (its mass for
     a double integrator) and ``sat_F`` the norm saturation at the mode's force budget
-    (:func:`~lagav_env.baselines.common.force_budget`). Within its linear range this is
+    (``env.force_limit``). Within its linear range this is
     critically damped at the natural frequency ``omega``; beyond it the agent pushes with the
     full budget toward a point that leads the goal by ``2 v / omega``. With the default
     ``omega = 1 rad/s`` a double integrator with ``mu / m >= 2 m/s^2`` starting at rest 24 m away

@@ -213,9 +213,11 @@ class LagavParallelEnv(ParallelEnv):
         self._cfg = kernel_config(params, self.method, MODE_FORCE)
         self.N, self.n, self.K = params.N, params.n, params.neighbor_slots
         self.mu = params.column("mu")
-        #: No shield; newtons per unit of action, per agent (the action is the whole force).
+        #: No shield. Per agent: newtons per unit of action, and the largest force an action can
+        #: ask for (the action is the whole force; the kernel limits it to mu).
         self.shield_mode: str | None = None
         self.force_scale = self.mu.copy() if self.action_mode == "unit" else np.ones(self.N)
+        self.force_limit = self.mu.copy()
         self.possible_agents = [f"agent_{i}" for i in range(self.N)]
         self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []

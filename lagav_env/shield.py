@@ -151,12 +151,14 @@ class ShieldedEnv(BaseParallelWrapper):
         self._tank_size = None if tank_size is None else tank_sizes(params, tank_size)
         kernel_mode = {"setpoint": MODE_LAW, "tank": MODE_TANK, "additive": MODE_ADDITIVE}[mode]
         self._cfg = kernel_config(params, env.method, kernel_mode, self.refill)
-        #: Newtons per unit of action, per agent, in the force modes (None for setpoint).
+        #: Newtons per unit of action, per agent, in the force modes (None for setpoint); the
+        #: actions are norm-saturated to the unit ball, so this is also the largest force asked for.
         self.force_scale = {
             "setpoint": None,
             "tank": params.mubar * params.column("beta"),
             "additive": params.column("mu"),
         }[mode]
+        self.force_limit = self.force_scale
         extra = {"setpoint": (("setpoint", (env.n,)),), "tank": (("tank", (1,)),), "additive": ()}[mode]
         self.layout = ObservationLayout(env.layout.fields + extra)
         self._obs_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
