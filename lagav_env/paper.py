@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lagav_env.params import AgentParams, Packing, SwarmParams
+from lagav_env.params import AgentParams, Packing, SetpointRule, SwarmParams
 from lagav_env.scenario import Scenario
 from lagav_env.vehicles import DoubleIntegrator
 
@@ -68,8 +68,11 @@ GOALS = np.array(
 INITIAL_SPEED = 2.0
 
 
-def table_i(alpha: float = ALPHA_TABLE_I, packing: Packing = "paper", **overrides) -> SwarmParams:
-    """The swarm of Table I. ``overrides`` replace agent fields (e.g. ``beta``) for every agent."""
+def table_i(
+    alpha: float = ALPHA_TABLE_I, packing: Packing = "paper", setpoint: SetpointRule = "paper", **overrides
+) -> SwarmParams:
+    """The swarm of Table I, with eq. (6) as printed unless ``setpoint="banked"``. ``overrides``
+    replace agent fields (e.g. ``beta``) for every agent."""
     agents = []
     for i in range(12):
         odd = i % 2 == 0  # agent i + 1 is odd
@@ -88,17 +91,19 @@ def table_i(alpha: float = ALPHA_TABLE_I, packing: Packing = "paper", **override
                 upsilon=0.5,
             )
         )
-    params = SwarmParams(agents=tuple(agents), R=6.0, r=4.0, h=5.5, n=2, packing=packing)
+    params = SwarmParams(agents=tuple(agents), R=6.0, r=4.0, h=5.5, n=2, packing=packing, setpoint=setpoint)
     return params.with_agents(**overrides) if overrides else params
 
 
-def section_vi(alpha: float = ALPHA_TABLE_I, packing: Packing = "paper", **overrides) -> Scenario:
+def section_vi(
+    alpha: float = ALPHA_TABLE_I, packing: Packing = "paper", setpoint: SetpointRule = "paper", **overrides
+) -> Scenario:
     """The twelve-vehicle example: two teams of six swap sides of the workspace."""
     offset = GOALS - Q0
     v0 = INITIAL_SPEED * offset / np.linalg.norm(offset, axis=1, keepdims=True)
     return Scenario(
         name="paper12",
-        params=table_i(alpha, packing, **overrides),
+        params=table_i(alpha, packing, setpoint, **overrides),
         q0=Q0.copy(),
         v0=v0,
         goals=GOALS.copy(),

@@ -19,11 +19,15 @@ from lagav_env.control import packing
 from lagav_env.vehicles import Vehicle
 
 Packing = Literal["valid", "paper"]
+#: How the set-point moves: ``"banked"`` (the package's default, see :mod:`lagav_env.sim`) or
+#: ``"paper"``, eq. (6) as printed (budgeted).
+SetpointRule = Literal["banked", "paper"]
+SETPOINT_RULES = ("banked", "paper")
 
 #: The per-agent arrays the closed-loop kernel reads (one row or entry per agent).
 KernelAgents = namedtuple(
     "KernelAgents",
-    "kind vp mu mubar kappa alpha beta eps_setpoint kappa_o delta upsilon",
+    "kind vp mu mubar kappa alpha beta eps_setpoint kappa_o delta upsilon lead turn crowd_lead",
 )
 
 
@@ -66,6 +70,17 @@ class AgentParams:
         actuation split for its parameters; it is used for both.
     delta, upsilon : float
         Thresholds of the deadlock test of eq. (22) (m/s and N), > 0.
+    lead : float
+        Banked set-point rule only: how far ahead of the agent, toward its goal, its set-point
+        is led, in units of ``alpha / beta`` (the length over which ``V^o`` rises to half of
+        ``alpha``), > 0. The objective force at that distance is
+        ``mubar beta / (1 + (pi lead / 2)^2)`` whatever ``alpha``. Default 4 (see README, "The
+        banked set-point progression", for the study behind it).
+    turn : float
+        Banked set-point rule only: the angle (degrees, in [0, 90]) by which the lead turns right
+        while the sensed neighbours' avoidance force squarely opposes the way to the goal
+        (scaled down as that force turns aside; :func:`lagav_env.control.setpoint.lead_target`).
+        0 leads straight at the goal.
     """
 
     vehicle: Vehicle
@@ -79,14 +94,31 @@ class AgentParams:
     eps_setpoint: float = 0.5
     delta: float = 0.2
     upsilon: float = 0.5
+    lead: float = 3.0
+    crowd_lead: float = 6.0
+    turn: float = 90.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.vehicle, Vehicle):
             raise TypeError(f"vehicle must be a lagav_env.vehicles.Vehicle, got {self.vehicle!r}")
-        for name in ("mu", "kappa", "alpha", "beta", "b", "kappa_o", "delta", "upsilon"):
+        for name in (
+            "mu",
+            "kappa",
+            "alpha",
+            "beta",
+            "b",
+            "kappa_o",
+            "delta",
+            "upsilon",
+            "lead",
+            "crowd_lead",
+        ):
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
         object.__setattr__(self, "a", _finite("a", self.a))
         object.__setattr__(self, "eps_setpoint", _finite("eps_setpoint", self.eps_setpoint))
+        object.__setattr__(self, "turn", _finite("turn", self.turn))
+        if not 0 <= self.turn <= 90:
+            raise ValueError(f"turn must lie in [0, 90] degrees, got {self.turn!r}")
         if self.a < 0:
             raise ValueError(f"a must be >= 0 (eq. 7), got {self.a!r}")
         if not 0 < self.eps_setpoint < 1:
@@ -134,7 +166,13 @@ class SwarmParams:
         which undercounts (see :mod:`lagav_env.control.packing`) and serves only to reproduce
         Table I. With ``"paper"`` the actuation bound ||u|| <= mu of Prop. 4.3(ii) is not proved.
     deadlock_escape : bool
-        Whether the deadlock rule (22) replaces eq. (6) near unwanted equilibria.
+        Whether the deadlock rule (22) replaces the set-point rule near unwanted equilibria.
+    setpoint : {"banked", "paper"}
+        How the set-points move (:mod:`lagav_env.sim`). ``"banked"`` (default): each agent's bank,
+        started at ``alpha_i - V^o_i(0)`` and refilled by what the agent dissipates, pays for
+        the set-point's moves toward a point ``lead`` ahead; ``W = V + sum_i B_i`` does not rise,
+        so Prop. 4.3 holds with eq. (17) unchanged, and the agents arrive. ``"paper"``: eq. (6) as
+        printed, whose certified runs stall at rest on their set-points.
     """
 
     agents: tuple[AgentParams, ...]
@@ -144,6 +182,7 @@ class SwarmParams:
     n: int = 2
     packing: Packing = "valid"
     deadlock_escape: bool = True
+    setpoint: SetpointRule = "banked"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "agents", tuple(self.agents))
@@ -170,6 +209,8 @@ class SwarmParams:
             raise ValueError(f"h must lie in [r, R) = [{r}, {R}) (Prop. 4.3), got h = {h}")
         if self.packing not in ("valid", "paper"):
             raise ValueError(f"packing must be 'valid' or 'paper', got {self.packing!r}")
+        if self.setpoint not in SETPOINT_RULES:
+            raise ValueError(f"setpoint must be one of {list(SETPOINT_RULES)}, got {self.setpoint!r}")
 
     @property
     def N(self) -> int:
@@ -241,6 +282,9 @@ class SwarmParams:
             kappa_o=self.column("kappa_o"),
             delta=self.column("delta"),
             upsilon=self.column("upsilon"),
+            lead=self.column("lead") * self.column("alpha") / self.column("beta"),
+            turn=np.radians(self.column("turn")),
+            crowd_lead=self.column("crowd_lead") * self.column("alpha") / self.column("beta"),
         )
         for arr in k:
             arr.setflags(write=False)

@@ -17,7 +17,9 @@ class Trajectory:
 
     ``q, v, qo, u`` have shape ``(T, N, n)`` (``u`` is the law (3) evaluated at the sample, after
     the actuator limit; with ``method="imex"`` the force applied in the step differs from it by the
-    implicit objective term); ``V`` (T,) is eq. (18). ``interval_min_distance`` (T - 1,) and
+    implicit objective term); ``V`` (T,) is eq. (18), ``bank`` (T, N) the banks of the banked
+    set-point rule (zero under eq. (6)) and ``W`` (T,) ``= V + sum_i bank_i``, the energy that never
+    rises in continuous time and that the certificate bounds. ``interval_min_distance`` (T - 1,) and
     ``interval_max_ratio`` (T - 1, N) are the smallest pair distance and the largest
     ``||u_i|| / mu_i`` over *every step* between consecutive samples. ``diagnostics`` holds the
     whole-run extremes.
@@ -29,6 +31,8 @@ class Trajectory:
     qo: np.ndarray
     u: np.ndarray
     V: np.ndarray
+    bank: np.ndarray
+    W: np.ndarray
     goals: np.ndarray
     interval_min_distance: np.ndarray
     interval_max_ratio: np.ndarray
@@ -78,6 +82,7 @@ def simulate(
     rec = {k: np.empty(shape) for k in ("q", "v", "qo", "u", "goals")}
     t = np.empty(T)
     V = np.empty(T)
+    bank = np.empty((T, params.N))
     interval_min = np.empty(T - 1)
     interval_ratio = np.empty((T - 1, params.N))
 
@@ -86,6 +91,7 @@ def simulate(
         rec["q"][k], rec["v"][k], rec["qo"][k] = state.q, state.v, state.qo
         rec["u"][k] = _saturate(u, ag.mu)
         rec["goals"][k] = scenario.goal(time)
+        bank[k] = state.store
         t[k] = time
         return nearest
 
@@ -105,10 +111,13 @@ def simulate(
         record(k + 1, time)
         bar.update(1)
     bar.close()
-    diagnostics.note_final(V[-1], time, dt)
+    W = V + bank.sum(axis=1)
+    diagnostics.note_final(W[-1], time, dt)
     return Trajectory(
         t=t,
         V=V,
+        bank=bank,
+        W=W,
         interval_min_distance=interval_min,
         interval_max_ratio=interval_ratio,
         diagnostics=diagnostics,

@@ -7,9 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lagav_env.control.objective import objective_value
 from lagav_env.control.setpoint import setpoint_initial
 from lagav_env.params import SwarmParams
 from lagav_env.sim import SwarmState
+from lagav_env.vehicles import kinetic_energy
 
 GoalPath = Callable[[float], np.ndarray]
 
@@ -78,8 +80,18 @@ class Scenario:
         return check_array(f"goal_path({t})", self.goal_path(t), self.goals.shape)
 
     def initial_state(self) -> SwarmState:
-        """State at t = 0 with the set-points of eq. (7)."""
-        a = self.params.column("a")
-        b = self.params.column("b")
-        qo = setpoint_initial(self.q0, self.goals, a, b)
-        return SwarmState(self.q0.copy(), self.v0.copy(), qo)
+        """State at t = 0 with the set-points of eq. (7) and, under the banked set-point rule, the
+        banks: ``B_i(0) = alpha_i - V^o_i(0)``, so that agent i's share of ``W(0)`` is
+        ``alpha_i + KE_i(0) / mubar_i`` (the term of eq. (17)), and each bank's capacity is that
+        share: an agent may keep all the energy it started with, and no more."""
+        params = self.params
+        qo = setpoint_initial(self.q0, self.goals, params.column("a"), params.column("b"))
+        state = SwarmState(self.q0.copy(), self.v0.copy(), qo)
+        if params.setpoint == "banked":
+            ag = params.kernel
+            d = np.linalg.norm(self.q0 - qo, axis=1)
+            for i in range(params.N):
+                state.store[i] = ag.alpha[i] - objective_value(d[i], ag.alpha[i], ag.beta[i])
+                kinetic = kinetic_energy(ag.kind[i], ag.vp, state.q, state.v, i) / ag.mubar[i]
+                state.store_cap[i] = ag.alpha[i] + kinetic
+        return state

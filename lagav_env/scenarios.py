@@ -89,7 +89,7 @@ import numpy as np
 
 from lagav_env import paper
 from lagav_env.control.design import size_alpha
-from lagav_env.params import AgentParams, SwarmParams
+from lagav_env.params import SETPOINT_RULES, AgentParams, SwarmParams
 from lagav_env.scenario import Scenario, pair_distances
 from lagav_env.vehicles import DoubleIntegrator, TerrainVehicle, Vehicle
 
@@ -115,8 +115,8 @@ COMMON_DEFAULTS: Mapping[str, Any] = MappingProxyType(
         "r": 2.0,
         "h": 5.0,
         "mass": 1.0,
-        "mu": 20.0,
-        "kappa": 4.0,
+        "mu": 500.0,
+        "kappa": 2.0,
         "alpha": None,
         "beta": 1.0,
         "a": 0.0,
@@ -128,6 +128,10 @@ COMMON_DEFAULTS: Mapping[str, Any] = MappingProxyType(
         "packing": "valid",
         "deadlock_escape": True,
         "vehicle": "double_integrator",
+        "setpoint": "banked",
+        "lead": 3.0,
+        "crowd_lead": 6.0,
+        "turn": 90.0,
     }
 )
 
@@ -245,12 +249,25 @@ def _common(values: Mapping[str, Any]) -> dict[str, Any]:
     out["R"] = _positive("R", values["R"], " of metres")
     out["r"] = _positive("r", values["r"], " of metres")
     out["h"] = _positive("h", values["h"], " of metres")
-    for key in ("kappa", "beta", "a", "b", "kappa_o", "eps_setpoint", "delta", "upsilon"):
+    for key in (
+        "kappa",
+        "beta",
+        "a",
+        "b",
+        "kappa_o",
+        "eps_setpoint",
+        "delta",
+        "upsilon",
+        "lead",
+        "crowd_lead",
+        "turn",
+    ):
         out[key] = _real(key, values[key])
     if values["alpha"] is not None:
         out["alpha"] = _positive("alpha", values["alpha"], " (or None to size it by eq. (17))")
     _choice("packing", values["packing"], PACKINGS)
     _choice("vehicle", values["vehicle"], VEHICLES)
+    _choice("setpoint", values["setpoint"], SETPOINT_RULES)
     if not isinstance(values["deadlock_escape"], (bool, np.bool_)):
         raise ValueError(f"deadlock_escape must be True or False, got {values['deadlock_escape']!r}")
     return out
@@ -281,6 +298,9 @@ def _assemble(
             eps_setpoint=values["eps_setpoint"],
             delta=values["delta"],
             upsilon=values["upsilon"],
+            lead=values["lead"],
+            crowd_lead=values["crowd_lead"],
+            turn=values["turn"],
         )
         for i in range(N)
     )
@@ -292,6 +312,7 @@ def _assemble(
         n=n,
         packing=values["packing"],
         deadlock_escape=bool(values["deadlock_escape"]),
+        setpoint=values["setpoint"],
     )
     scenario = Scenario(name, params, q0, np.zeros_like(q0), goals, goal_path)
     if values["alpha"] is None:

@@ -159,7 +159,9 @@ class ShieldedEnv(BaseParallelWrapper):
             "additive": params.column("mu"),
         }[mode]
         self.force_limit = self.force_scale
-        extra = {"setpoint": (("setpoint", (env.n,)),), "tank": (("tank", (1,)),), "additive": ()}[mode]
+        self.banked = mode == "setpoint" and params.setpoint == "banked"
+        setpoint_fields = (("setpoint", (env.n,)),) + ((("bank", (1,)),) if self.banked else ())
+        extra = {"setpoint": setpoint_fields, "tank": (("tank", (1,)),), "additive": ()}[mode]
         self.layout = ObservationLayout(env.layout.fields + extra)
         self._obs_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
         self._warned = False
@@ -198,7 +200,8 @@ class ShieldedEnv(BaseParallelWrapper):
             self.certificate = certify(scenario)
         elif self.shield_mode == "tank":
             self.tank_cap = self._size_tanks(scenario)
-            env._state.tank[:] = self.tank_cap
+            env._state.store[:] = self.tank_cap
+            env._state.store_cap[:] = self.tank_cap
             self.certificate = tank_certificate(scenario, self.tank_cap)
         self.certified = self.certificate is not None and self.certificate.collision_free
         if self.shield_mode != "additive" and not self.certified:
@@ -217,7 +220,7 @@ class ShieldedEnv(BaseParallelWrapper):
         if self.shield_mode == "setpoint":
             env._advance(self._cfg, goal=env._state.q + self.waypoint_range * a)
         else:
-            env._advance(self._cfg, u_ext=self.force_scale[:, None] * a, tank_cap=self.tank_cap)
+            env._advance(self._cfg, u_ext=self.force_scale[:, None] * a)
         observations, rewards, terminations, truncations, infos = env._conclude()
         window, diag = env._diag.window, env._diag.diag
         if self.certified and diag[W_START] + diag[MAX_EXCESS] >= self.certificate.sharp.rhs:
@@ -235,7 +238,9 @@ class ShieldedEnv(BaseParallelWrapper):
             info["w_increase"] = float(diag[MAX_EXCESS])
             info["w_step_increase"] = float(diag[MAX_DV])
             if self.shield_mode == "tank":
-                info["tank"] = float(env._state.tank[i])
+                info["tank"] = float(env._state.store[i])
+            elif self.banked:
+                info["bank"] = float(env._state.store[i])
         return self._observe(observations), rewards, terminations, truncations, infos
 
     # -- internals ----------------------------------------------------------------------------------
@@ -263,12 +268,14 @@ class ShieldedEnv(BaseParallelWrapper):
         env = self.env
         if self.shield_mode == "additive":
             return observations
+        state = env._state
+        fill = np.divide(state.store, state.store_cap, out=np.zeros(env.N), where=state.store_cap > 0)[
+            :, None
+        ]
         if self.shield_mode == "setpoint":
-            extra = env._state.qo - env._state.q
+            extra = np.concatenate([state.qo - state.q, fill], axis=1) if self.banked else state.qo - state.q
         else:
-            extra = np.divide(env._state.tank, self.tank_cap, out=np.zeros(env.N), where=self.tank_cap > 0)[
-                :, None
-            ]
+            extra = fill
         return {
             a: np.concatenate([obs, extra[env.agent_name_mapping[a]].astype(np.float32)])
             for a, obs in observations.items()

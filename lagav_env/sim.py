@@ -15,14 +15,27 @@ State per agent: position ``q``, velocity ``v = q'`` and set-point ``q^o``, arra
    whenever it binds, that step is counted;
 3. advance eq. (1) by semi-implicit (symplectic) Euler:
    ``v+ = v + dt M(q)^{-1} (u - C(q, v) v)``, ``q+ = q + dt v+``;
-4. advance the set-point by the discrete eq. (6) (budgeted, see
-   :mod:`lagav_env.control.setpoint`) toward the goal at ``t + dt``, or by the exact rotation of
-   eq. (22) when the deadlock test holds at the state of step 1.
+4. advance the set-point by the exact rotation of eq. (22) when the deadlock test holds at the
+   state of step 1, and otherwise by the swarm's set-point rule (``cfg.banked``):
+
+   * ``"paper"``: the discrete eq. (6) (budgeted, see :mod:`lagav_env.control.setpoint`) toward the
+     goal at ``t + dt``;
+   * ``"banked"``: agent i's bank ``B_i`` (the ``store``) is credited with what the agent itself
+     dissipated in the step, measured: the decrease of its own energy ``V^o_i + KE_i / mubar_i``
+     (at the old set-point) plus the work its avoidance force did, ``dt u^a_i.(v + v+) / 2 / mubar_i``
+     (that energy came from the pair terms of eq. (18)), a positive credit taken at the share
+     ``cfg.refill``. The set-point then moves toward the point ``lead_i`` ahead of the agent on
+     the way to its goal (:func:`~lagav_env.control.setpoint.lead_target`) as far as the bank
+     pays for the exact rise of ``V^o_i`` (:func:`~lagav_env.control.setpoint.bank_step`), and the
+     bank is capped at its capacity (the agent's own share of ``W(0)``, see
+     :meth:`lagav_env.scenario.Scenario.initial_state`). So ``W = V + sum_i B_i`` changes over a step only by the
+     discrete error of the pair terms, what the cap discards and the unrefunded share: see
+     README, "The banked set-point progression".
 
 Diagnostics accumulate over every step: the smallest pair distance and its time, the largest
 ``||u_i|| / mu_i`` per agent (before the limit), the number of saturated steps, the steps in
-deadlock escape, and the largest one-step increase of ``V`` (the discretisation error indicator:
-in continuous time ``dV/dt <= 0``).
+deadlock escape, and the largest one-step increase of the energy (``V`` of eq. (18), plus the banks
+under the banked rule: the discretisation error indicator, since in continuous time it never rises).
 """
 
 from __future__ import annotations
@@ -35,8 +48,15 @@ import numpy as np
 from numba import njit
 
 from lagav_env.control.law import avoidance_sum, control_law
-from lagav_env.control.objective import objective_scale
-from lagav_env.control.setpoint import deadlock_rotate, dissipation_budget, near_deadlock, setpoint_step
+from lagav_env.control.objective import objective_scale, objective_value
+from lagav_env.control.setpoint import (
+    bank_step,
+    deadlock_rotate,
+    dissipation_budget,
+    lead_target,
+    near_deadlock,
+    setpoint_step,
+)
 from lagav_env.params import SwarmParams
 from lagav_env.vehicles import acceleration, kinetic_energy, mass_times
 
@@ -51,9 +71,10 @@ METHODS = {
 }
 DEFAULT_METHOD = "imex"
 
-#: Swarm-wide settings the kernel reads: the radii, the law's switches, the ``mode`` (one of
-#: :data:`MODES`) and the tank's refill share ``refill`` (the ``rho`` of DESIGN.md 4(b)).
-KernelConfig = namedtuple("KernelConfig", "R h r deadlock_escape implicit_objective mode refill")
+#: Swarm-wide settings the kernel reads: the radii, the law's switches (``banked``: the banked
+#: set-point rule instead of eq. (6)), the ``mode`` (one of :data:`MODES`) and ``refill``, the share
+#: of an agent's dissipation that refills its energy store (tank or bank).
+KernelConfig = namedtuple("KernelConfig", "R h r deadlock_escape implicit_objective banked mode refill")
 #: Where each agent's force comes from (see :func:`advance`).
 MODE_LAW, MODE_FORCE, MODE_TANK, MODE_ADDITIVE = range(4)
 MODES = {
@@ -117,7 +138,7 @@ def tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt):
 
     Semi-implicit Euler gives ``v+ = v_free + s dv`` (``v_free``: the step without ``u^L``,
     ``dv = dt M^{-1} u^L``). The tank pays the work of ``s u^L`` and is refilled by the share
-    ``refill`` of the damping's dissipation, both over the integrator's own step (DESIGN.md 4(b)):
+    ``refill`` of the damping's dissipation, both over the integrator's own step:
     ``spend(s) = dt / mubar [s u^L - refill kappa v] . (v + v+(s)) / 2``, a quadratic
     ``a s^2 + b s + c`` with ``a >= 0``. Returns 1 if ``spend(1) <= level``, else the largest root
     of ``spend(s) = level`` in [0, 1): the affordable scales form an interval, which may start
@@ -149,22 +170,32 @@ def tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt):
 
 
 @njit(cache=True)
-def _swarm_energy(q, v, tank, ag, pair_sum):
-    """``W = V^a + sum_i (T_i + q_i'^T M_i q_i' / (2 mubar_i))`` (DESIGN.md 4(b)), given ``V^a``."""
+def _swarm_energy(q, v, store, ag, pair_sum):
+    """``W = V^a + sum_i (T_i + q_i'^T M_i q_i' / (2 mubar_i))`` of the tank shield, given ``V^a``."""
     W = pair_sum
     for i in range(q.shape[0]):
-        W += tank[i] + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
+        W += store[i] + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
     return W
 
 
 @njit(cache=True)
-def tank_energy(q, v, tank, ag, cfg):
+def tank_energy(q, v, store, ag, cfg):
     """``W`` of the tank shield at one state: :func:`_swarm_energy` with ``V^a`` summed over pairs."""
     N, n = q.shape
     pair_sum = avoidance_sum(
         q, cfg.R, cfg.h, cfg.r, np.empty((N, n)), np.empty(N), np.empty(N, dtype=np.int64)
     )
-    return _swarm_energy(q, v, tank, ag, pair_sum)
+    return _swarm_energy(q, v, store, ag, pair_sum)
+
+
+@njit(cache=True)
+def _local_energy(q, v, qo, i, ag):
+    """Agent i's own part of ``V`` (eq. 18): ``V^o_i + q_i'^T M_i q_i' / (2 mubar_i)``."""
+    d = 0.0
+    for k in range(q.shape[1]):
+        d += (q[i, k] - qo[i, k]) ** 2
+    own = objective_value(math.sqrt(d), ag.alpha[i], ag.beta[i])
+    return own + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
 
 
 @njit(cache=True)
@@ -181,20 +212,24 @@ def _note_energy(W, t, dt, diag):
 
 
 @njit(cache=True)
-def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tank_cap, diag, counts, window):
+def advance(
+    q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window
+):
     """Advance one swarm ``n_steps`` steps in place (see module docstring).
 
     ``cfg.mode`` (:data:`MODES`) picks where agent i's force comes from; ``u^a_i`` is eq. (9) and
     everything is evaluated at every step from the true states:
 
     * ``MODE_LAW``: the law (3), set-point ``qo`` progressing toward ``goal`` (the goal at ``t0``,
-      moving at ``goal_vel`` over the call); the set-point shield sets ``goal`` to the policy's
-      waypoints. The energy is ``V`` of eq. (18).
+      moving at ``goal_vel`` over the call) by eq. (6) or, with ``cfg.banked``, by the banked rule
+      with the banks in ``store`` (capped at ``store_cap``); the set-point shield sets ``goal`` to the
+      policy's waypoints. The energy is ``V`` of eq. (18) plus the banks.
     * ``MODE_FORCE``: the external force ``u_ext`` (N, n) held over the call; no energy is tracked.
     * ``MODE_TANK``: ``u = s u^L + u^a - kappa q'`` with ``u^L = u_ext`` projected into
-      ``||u^L|| <= mubar beta`` and ``s`` from :func:`tank_scale`; ``tank`` (N,) is debited with
-      the work of ``s u^L`` and credited with ``cfg.refill`` of the damping's dissipation, capped at
-      ``tank_cap``. The energy is ``W`` of DESIGN.md 4(b) (:func:`_swarm_energy`).
+      ``||u^L|| <= mubar beta`` and ``s`` from :func:`tank_scale`; the tanks ``store`` (N,) are
+      debited with the work of ``s u^L`` and credited with ``cfg.refill`` of the damping's
+      dissipation, capped at ``store_cap``. The energy is the tank shield's ``W``
+      (:func:`_swarm_energy`).
     * ``MODE_ADDITIVE``: ``u = u_ext + u^a - kappa q'`` (then the actuator limit): no guarantee;
       ``W`` is tracked with empty tanks, for comparison.
 
@@ -230,15 +265,16 @@ def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tan
     scratch = np.empty((2, n))
     mode = cfg.mode
     law = mode == MODE_LAW
+    banked = law and cfg.banked
     shielded_force = mode == MODE_TANK or mode == MODE_ADDITIVE
     t = t0
     for step in range(n_steps):
         if law:
-            _note_energy(control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close), t, dt, diag)
+            _note_energy(control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close) + store.sum(), t, dt, diag)
         else:
             pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)
             if shielded_force:
-                _note_energy(_swarm_energy(q, v, tank, ag, pair_sum), t, dt, diag)
+                _note_energy(_swarm_energy(q, v, store, ag, pair_sum), t, dt, diag)
         if step > 0:  # the call's first state closed the previous call (or is the run's start)
             _note_distances(nearest, close, t, diag, window)
         tau = t + dt - t0
@@ -250,6 +286,7 @@ def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tan
             escape = False
             s = 1.0
             delta = 0.0
+            own_before = _local_energy(q, v, qo, i, ag) if banked else 0.0
             if law:
                 uo_sq = 0.0
                 ua_sq = 0.0
@@ -284,7 +321,7 @@ def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tan
                     for k in range(n):
                         v_free[k] = v[i, k] + dt * acc[k]
                         acc[k] = dt * (uoi[k] - acc[k])
-                    s = tank_scale(v_old, v_free, acc, uL, ag.kappa[i], ag.mubar[i], cfg.refill, tank[i], dt)
+                    s = tank_scale(v_old, v_free, acc, uL, ag.kappa[i], ag.mubar[i], cfg.refill, store[i], dt)
                     delta = (1.0 - s) * _norm(uL) / ag.mu[i]
                     if delta > 0.0:
                         window[i, SHIELD_ACTIVE] = 1.0
@@ -325,31 +362,63 @@ def advance(q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tan
                     mean = 0.5 * (v_old[k] + v[i, k])
                     work += s * uL[k] * scale * mean
                     damping += ag.kappa[i] * v_old[k] * scale * mean
-                level = tank[i] - dt * (work - cfg.refill * damping) / ag.mubar[i]
-                tank[i] = min(max(level, 0.0), tank_cap[i])
+                level = store[i] - dt * (work - cfg.refill * damping) / ag.mubar[i]
+                store[i] = min(max(level, 0.0), store_cap[i])
             if not law:
                 continue
+            level = 0.0
+            if banked:  # credit what agent i dissipated: its own energy's fall plus its avoidance work
+                work = 0.0
+                for k in range(n):
+                    work += ua[i, k] * 0.5 * (v_old[k] + v[i, k])
+                credit = (
+                    own_before - _local_energy(q, v, qo, i, ag) + dt * work / (ag.mubar[i] * max(ratio, 1.0))
+                )
+                level = max(store[i] + (cfg.refill * credit if credit > 0.0 else credit), 0.0)
             if escape:
                 if deadlock_rotate(q, qo, i, ag.kappa_o[i], dt, scratch) > 0.0:
                     counts[i, 1] += 1
             else:
-                gap = 0.0
                 for k in range(n):
                     g[k] = goal[i, k] + tau * goal_vel[i, k]
+                if banked:
+                    for k in range(n):
+                        ui[k] = ua[i, k]
+                    lead_target(
+                        q,
+                        g,
+                        i,
+                        ui,
+                        ag.lead[i],
+                        ag.crowd_lead[i],
+                        ag.turn[i],
+                        ag.mubar[i] * ag.beta[i],
+                        uL,
+                        uoi,
+                    )
+                    for k in range(n):
+                        g[k] = uL[k]
+                gap = 0.0
+                for k in range(n):
                     gap += (g[k] - qo[i, k]) ** 2
-                budget = dissipation_budget(speed_sq, ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], dt)
-                moved = setpoint_step(q, qo, i, g, budget, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt)
-                held = math.sqrt(gap) * -math.expm1(-ag.kappa_o[i] * dt) - moved  # eq. (6)'s rate limit
+                if banked:
+                    level, moved = bank_step(q, qo, i, g, level, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt)
+                else:
+                    budget = dissipation_budget(speed_sq, ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], dt)
+                    moved = setpoint_step(q, qo, i, g, budget, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt)
+                held = math.sqrt(gap) * -math.expm1(-ag.kappa_o[i] * dt) - moved  # the budget held it back
                 if held > 1e-12 * (1.0 + math.sqrt(gap)):
                     window[i, SHIELD_ACTIVE] = 1.0
                     window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], held)
+            if banked:
+                store[i] = min(level, store_cap[i])
         t = t0 + (step + 1) * dt
     # the state the call ends in: its distances, and its energy for the excess (V_LAST is left to
     # the next call's first step, which evaluates the same state)
     if law:
-        W = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close)
+        W = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close) + store.sum()
     else:
-        W = _swarm_energy(q, v, tank, ag, avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close))
+        W = _swarm_energy(q, v, store, ag, avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close))
     if law or shielded_force:
         diag[MAX_EXCESS] = max(diag[MAX_EXCESS], W - diag[W_START])
         if W - diag[V_LAST] > diag[MAX_DV]:  # the call's last step (the next call sees it again)
@@ -371,12 +440,12 @@ def _note_distances(nearest, close, t, diag, window):
 
 @njit(cache=True)
 def advance_batch(
-    q, v, qo, tank, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, tank_cap, diag, counts, window
+    q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window
 ):
     """:func:`advance` over a batch: every array gains a leading axis B (``ag``, ``cfg`` shared)."""
     for b in range(q.shape[0]):
         advance(
-            q[b], v[b], qo[b], tank[b], goal[b], goal_vel[b], u_ext[b], t0, dt, n_steps, ag, cfg, tank_cap[b],
+            q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0, dt, n_steps, ag, cfg, store_cap[b],
             diag[b], counts[b], window[b],
         )  # fmt: skip
 
@@ -397,20 +466,26 @@ def evaluate(q, v, qo, ag, cfg):
 @dataclass
 class SwarmState:
     """Positions ``q``, velocities ``v`` and set-points ``qo`` of a swarm, each ``(N, n)``, and
-    the energy tanks ``tank`` (N,) of the tank shield (zero unless it fills them)."""
+    the per-agent energy ``store`` (N,) with its capacity ``store_cap`` (N,): the banks of the
+    banked set-point rule, or the tanks of the tank shield (zero unless one of them fills it)."""
 
     q: np.ndarray
     v: np.ndarray
     qo: np.ndarray
     t: float = 0.0
-    tank: np.ndarray | None = None
+    store: np.ndarray | None = None
+    store_cap: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if self.tank is None:
-            self.tank = np.zeros(self.q.shape[0])
+        if self.store is None:
+            self.store = np.zeros(self.q.shape[0])
+        if self.store_cap is None:
+            self.store_cap = self.store.copy()
 
     def copy(self) -> SwarmState:
-        return SwarmState(self.q.copy(), self.v.copy(), self.qo.copy(), self.t, self.tank.copy())
+        return SwarmState(
+            self.q.copy(), self.v.copy(), self.qo.copy(), self.t, self.store.copy(), self.store_cap.copy()
+        )
 
 
 @dataclass
@@ -484,18 +559,22 @@ class Diagnostics:
 
 
 def kernel_config(
-    params: SwarmParams, method: str = DEFAULT_METHOD, mode: int = MODE_LAW, refill: float = 0.0
+    params: SwarmParams, method: str = DEFAULT_METHOD, mode: int = MODE_LAW, refill: float = 1.0
 ) -> KernelConfig:
     """The kernel's settings for ``params``, integration ``method`` (:data:`METHODS`), ``mode``
-    (:data:`MODES`) and the tank's refill share ``refill`` in [0, 1]."""
+    (:data:`MODES`) and ``refill`` in [0, 1], the share of its own dissipation that refills an
+    agent's tank (tank shield) or bank (banked set-point rule)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)} ({MODES}), got {mode!r}")
     if not (isinstance(refill, (int, float)) and 0.0 <= refill <= 1.0):
-        raise ValueError(f"refill must lie in [0, 1] (DESIGN.md 4(b)), got {refill!r}")
+        raise ValueError(
+            f"refill must lie in [0, 1] (the share of dissipation that refills a store), got {refill!r}"
+        )
     R, h, r = float(params.R), float(params.h), float(params.r)
-    return KernelConfig(R, h, r, bool(params.deadlock_escape), method == "imex", mode, float(refill))
+    banked = params.setpoint == "banked"
+    return KernelConfig(R, h, r, bool(params.deadlock_escape), method == "imex", banked, mode, float(refill))
 
 
 def run_steps(
@@ -508,19 +587,18 @@ def run_steps(
     goal: np.ndarray | None = None,
     goal_vel: np.ndarray | None = None,
     u_ext: np.ndarray | None = None,
-    tank_cap: np.ndarray | None = None,
 ) -> None:
-    """Advance ``state`` (in place, ``state.t`` and ``state.tank`` too) by ``n_steps`` steps of ``dt``.
+    """Advance ``state`` (in place, ``state.t`` and ``state.store`` too) by ``n_steps`` steps of ``dt``.
 
     ``goal``/``goal_vel`` drive the set-points in ``MODE_LAW``; ``u_ext`` is the held force of the
-    other modes; ``tank_cap`` (N,) the tank sizes of ``MODE_TANK``. Missing ones are zero.
+    other modes. Missing ones are zero.
     """
     zeros = np.zeros_like(state.q)
     advance(
-        state.q, state.v, state.qo, state.tank,
+        state.q, state.v, state.qo, state.store,
         zeros if goal is None else goal, zeros if goal_vel is None else goal_vel,
         zeros if u_ext is None else u_ext,
-        state.t, dt, n_steps, params.kernel, cfg, np.zeros(params.N) if tank_cap is None else tank_cap,
+        state.t, dt, n_steps, params.kernel, cfg, state.store_cap,
         diagnostics.diag, diagnostics.counts, diagnostics.window,
     )  # fmt: skip
     state.t += n_steps * dt

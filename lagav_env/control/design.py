@@ -7,6 +7,11 @@ distance ``r`` would need ``V >= V^a_ij(r) = (R + h)/2 - r``. So no pair reaches
   ``V(0)`` using ``V^o < alpha`` and ``V^a(0) = 0`` (initial separation >= R), or
 * the sharp form: ``V(0) < (R + h)/2 - r`` with the actual ``V(0)`` of eq. (18).
 
+Under the banked set-point rule (the default, :mod:`lagav_env.sim`) the function that does not
+rise is ``W = V + sum_i B_i``, with the banks ``B_i(0) = alpha_i - V^o_i(0)``: eq. (17) is
+unchanged (``W(0) = V^a(0) + sum_i (alpha_i + KE_i(0) / mubar_i)``, which it bounds), and the sharp
+form reads ``W(0) < (R + h)/2 - r``. :attr:`Certificate.form` says which was checked.
+
 Both assume the closed loop is the law (3) itself, i.e. the actuator limit never binds: that is
 Prop. 4.3(ii), which needs ``||q_i'(0)|| <= eta_i`` (Prop. 4.4) and ``mubar`` from eq. (16) with a
 *valid* neighbour bound. With eq. (15) as printed (``packing="paper"``) (ii) is not proved.
@@ -63,6 +68,9 @@ class Certificate:
     V0: float
     #: What is certified: Prop. 4.3 for the law, or the tank shield's certificate.
     name: str = "Prop. 4.3"
+    #: The energy the sharp form bounds: ``"V(0)"`` (eq. (6) as printed), ``"W(0) = V(0) + banks"``
+    #: (the banked set-point rule) or ``"W(0) = V^a + tanks + KE"`` (the tank shield).
+    form: str = "V(0)"
 
     @property
     def actuation_bounded(self) -> bool:
@@ -90,11 +98,11 @@ class Certificate:
     def report(self) -> str:
         """A short human-readable account."""
         law = self.name == "Prop. 4.3"
-        form, energy = ("eq. (17)", "V") if law else ("tank form of eq. (17)", "W")
+        form = "eq. (17)" if law else "tank form of eq. (17)"
         lines = [
             f"{form}: {self.eq17.lhs:.4f} < {self.eq17.rhs:.4f} ? {self.eq17.holds} "
             f"(margin {self.eq17.margin:+.4f}; kinetic part {self.kinetic_part:.4f})",
-            f"sharp {energy}(0) = {self.sharp.lhs:.4f} < {self.sharp.rhs:.4f} ? {self.sharp.holds} "
+            f"sharp {self.form} = {self.sharp.lhs:.4f} < {self.sharp.rhs:.4f} ? {self.sharp.holds} "
             f"(margin {self.sharp.margin:+.4f})",
         ]
         lines += [f"premise failed: {p}" for p in self.failed_premises]
@@ -134,6 +142,13 @@ def lyapunov(params: SwarmParams, q: np.ndarray, v: np.ndarray, qo: np.ndarray) 
     return float(evaluate(q, v, qo, params.kernel, kernel_config(params))[3])
 
 
+def start_energy(scenario: Scenario) -> float:
+    """The energy that must stay below the barrier, at ``scenario``'s start: ``V(0)`` of eq. (18)
+    plus the initial banks ``sum_i B_i(0)`` (zero under eq. (6) as printed)."""
+    state = scenario.initial_state()
+    return lyapunov(scenario.params, state.q, state.v, state.qo) + float(state.store.sum())
+
+
 def certify(scenario: Scenario, eta0: np.ndarray | None = None) -> Certificate:
     """Evaluate Prop. 4.3 for ``scenario``'s initial state.
 
@@ -148,19 +163,20 @@ def certify(scenario: Scenario, eta0: np.ndarray | None = None) -> Certificate:
     rhs = barrier(params)
     kinetic = float(kinetic_terms(params, eta0).sum())
     eq17 = Inequality(float(params.column("alpha").sum()) + kinetic, rhs)
-    V0 = lyapunov(params, state.q, state.v, state.qo)
+    W0 = start_energy(scenario)
     min_sep, premises = _start_premises(params, state.q, speeds)
     premises["initial speeds <= eta0"] = bool(np.all(speeds <= eta0 + 1e-12))
     premises["eq. (17)"] = eq17.holds
     failed = tuple(name for name, ok in premises.items() if not ok)
     return Certificate(
         eq17=eq17,
-        sharp=Inequality(V0, rhs),
+        sharp=Inequality(W0, rhs),
         premises=premises,
         failed_premises=failed,
         min_initial_separation=min_sep,
         kinetic_part=kinetic,
-        V0=V0,
+        V0=W0,
+        form="W(0) = V(0) + banks" if params.setpoint == "banked" else "V(0)",
     )
 
 
@@ -168,7 +184,8 @@ def size_alpha(scenario: Scenario, form: str = "eq17", margin: float = 0.1) -> f
     """A common ``alpha`` for all agents so that the certificate holds with relative ``margin``.
 
     ``form="eq17"``: ``N alpha + kinetic = (1 - margin) barrier``. ``form="sharp"``: the largest
-    ``alpha`` with ``V(0) <= (1 - margin) barrier`` (``V^o`` grows with ``alpha``; bisection).
+    ``alpha`` with :func:`start_energy` ``<= (1 - margin) barrier`` (it grows with ``alpha``;
+    bisection).
     Raises ``ValueError`` when no positive ``alpha`` exists (the initial kinetic and avoidance
     energy alone exceed the budget), saying by how much.
     """
@@ -189,9 +206,7 @@ def size_alpha(scenario: Scenario, form: str = "eq17", margin: float = 0.1) -> f
         raise ValueError(f"form must be 'eq17' or 'sharp', got {form!r}")
 
     def V0(alpha: float) -> float:
-        s = replace(scenario, params=params.with_agents(alpha=alpha))
-        st = s.initial_state()
-        return lyapunov(s.params, st.q, st.v, st.qo)
+        return start_energy(replace(scenario, params=params.with_agents(alpha=alpha)))
 
     lo, hi = 0.0, 1.0
     floor = V0(1e-12)
@@ -213,7 +228,7 @@ def size_alpha(scenario: Scenario, form: str = "eq17", margin: float = 0.1) -> f
     return lo
 
 
-# -- the tank shield (DESIGN.md 4(b)) --------------------------------------------------------------
+# -- the tank shield --------------------------------------------------------------
 #
 # W = 1/2 sum_i sum_{j != i} V^a_ij + sum_i (T_i + q_i'^T M_i q_i' / (2 mubar_i)) with tanks
 # 0 <= T_i <= Tbar_i. With u_i = u^L_i + u^a_i - kappa_i q_i' and the tank paying u^L's power and
@@ -257,6 +272,7 @@ def tank_certificate(scenario: Scenario, tank_cap: np.ndarray) -> Certificate:
         kinetic_part=kinetic,
         V0=W0,
         name="the tank certificate",
+        form="W(0) = V^a + tanks + KE",
     )
 
 

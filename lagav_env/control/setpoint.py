@@ -34,7 +34,7 @@ import math
 import numpy as np
 from numba import njit
 
-from lagav_env.control.objective import objective_slope
+from lagav_env.control.objective import objective_slope, objective_value
 
 
 def setpoint_initial(q0: np.ndarray, goal0: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -102,6 +102,70 @@ def setpoint_step(q, qo, i, goal, budget, kappa_o, alpha, beta, dt):
     for k in range(n):
         qo[i, k] += step * (goal[k] - qo[i, k]) / gap
     return step
+
+
+@njit(cache=True)
+def bank_step(q, qo, i, target, level, kappa_o, alpha, beta, dt):
+    """Banked progression: move ``qo[i]`` (in place) toward ``target`` as far as the bank pays.
+
+    The move is :func:`setpoint_step` with the bank's ``level`` as its budget (so it keeps eq. (6)'s
+    gain ``kappa^o`` and never raises ``V^o`` by more than ``level``); the bank then pays the exact
+    change of ``V^o_i`` that the move caused, and is credited when the move lowers it. Returns
+    ``(new level, distance moved)``; the level is never below 0 for ``level >= 0``. With a bank of
+    zero capacity whose only credit is eq. (6)'s budget this is the discrete eq. (6) itself.
+    """
+    n = q.shape[1]
+    before = 0.0
+    for k in range(n):
+        before += (q[i, k] - qo[i, k]) ** 2
+    moved = setpoint_step(q, qo, i, target, level, kappa_o, alpha, beta, dt)
+    after = 0.0
+    for k in range(n):
+        after += (q[i, k] - qo[i, k]) ** 2
+    rise = objective_value(math.sqrt(after), alpha, beta) - objective_value(math.sqrt(before), alpha, beta)
+    return max(level - rise, 0.0), moved
+
+
+@njit(cache=True)
+def lead_target(q, goal, i, push, lead, crowd_lead, turn, force_scale, out, side):
+    """The banked progression's target for agent ``i``, filled into ``out`` (n,).
+
+    ``push`` (n,) is the avoidance force ``u^a_i`` of eq. (9), all that the agent senses of its
+    neighbours. The lead grows from ``lead`` (m) with no neighbour in range to ``crowd_lead`` (m)
+    once ``||u^a_i||`` reaches ``force_scale`` (``mubar_i beta_i``, the objective's largest force),
+    linearly in between. The target is the goal itself when it is within the lead of ``q_i``;
+    otherwise the point a lead ahead of ``q_i`` along ``e``, the unit direction to the goal turned
+    by the angle ``turn * b`` (radians) toward ``-w(e)``, where ``w`` is eq. (22)'s direction (``e``
+    turned by +90 degrees in 2-D, so the lead turns right) and
+    ``b = max(0, -push . e) / ||push||`` in [0, 1] says how squarely the neighbours' force opposes
+    the way to the goal. Every agent turns to its own right, so two that meet head-on pass on the
+    same side and a crowd circulates instead of jamming. ``side`` (n,) is scratch.
+    """
+    push_norm = 0.0
+    for k in range(push.shape[0]):
+        push_norm += push[k] * push[k]
+    push_norm = math.sqrt(push_norm)
+    lead += min(1.0, push_norm / force_scale) * (crowd_lead - lead)
+    n = q.shape[1]
+    gap = 0.0
+    for k in range(n):
+        out[k] = goal[k] - q[i, k]
+        gap += out[k] * out[k]
+    gap = math.sqrt(gap)
+    if gap <= lead:
+        for k in range(n):
+            out[k] = goal[k]
+        return
+    against = 0.0
+    for k in range(n):
+        out[k] /= gap
+        against -= push[k] * out[k]
+    angle = turn * against / push_norm if against > 0.0 else 0.0
+    w_norm = deadlock_direction(out, side) if angle > 0.0 else 0.0
+    cos_a = math.cos(angle)
+    sin_a = math.sin(angle) / w_norm if w_norm > 0.0 else 0.0
+    for k in range(n):
+        out[k] = q[i, k] + lead * (cos_a * out[k] - sin_a * side[k])
 
 
 @njit(cache=True)

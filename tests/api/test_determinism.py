@@ -90,7 +90,7 @@ def test_obs_noise_makes_seeds_differ_on_a_deterministic_preset():
     runs = {}
     for noise in (0.0, 0.1):
         for seed in (0, 1):
-            env = lagav_env.parallel_env("circle", N=6, obs_noise=noise)
+            env = lagav_env.parallel_env("circle", N=6, mu=20.0, obs_noise=noise)
             runs[noise, seed] = (env, list(_drive_to_centre(env, seed, 25)))
     env = runs[0.1, 0][0]
     sl = env.observation_layout()
@@ -114,7 +114,7 @@ def test_obs_noise_makes_seeds_differ_on_a_deterministic_preset():
 
 def test_obs_dropout_is_seeded():
     def masks(seed):
-        env = lagav_env.parallel_env("circle", N=6, obs_dropout=0.5)
+        env = lagav_env.parallel_env("circle", N=6, mu=20.0, obs_dropout=0.5)
         sl = env.observation_layout()
         return np.array([[o[a][sl["neighbors_mask"]] for a in o] for o, _ in _drive_to_centre(env, seed, 25)])
 

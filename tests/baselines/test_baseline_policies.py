@@ -139,7 +139,7 @@ def test_read_observations_names_the_fields_and_needs_every_agent():
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("name", sorted(POLICIES))
 def test_baseline_returns_valid_actions_on_circle(name, mode):
-    env = make_env(N=6, mode=mode)
+    env = make_env(N=6, mode=mode, mu=20.0)  # slow enough that no episode ends within the 15 steps
     policy = make_policy(name, env, seed=1)
     obs, _ = reset(env)
     policy.reset(obs)

@@ -44,7 +44,7 @@ def test_policy_step_equals_kernel_step():
     """From every state of a crowded episode, one environment step under the policy equals one
     kernel step of the law from the same state and set-points (to float32 observation rounding)."""
     dt = 0.01
-    env = lagav_env.parallel_env("random", N=12, side=30.0, dt=dt, substeps=1, max_cycles=1500, **FAST)
+    env = lagav_env.parallel_env("random", N=12, side=30.0, dt=dt, substeps=1, max_cycles=1500)
     obs, _ = env.reset(seed=5)
     policy = AnalyticPolicy(env)
     policy.reset(obs)
@@ -90,15 +90,9 @@ def test_local_law_matches_control_law_when_every_neighbour_is_sensed():
     np.testing.assert_allclose(u2, u, rtol=1e-4, atol=1e-4 * params.mubar.max())
 
 
-#: Enough actuation to spare for the certified law to cross the arena within an episode: the
-#: objective's share of the force is about eps mu beta / (K + beta), and the certified alpha
-#: (eq. 17) makes the arctan objective nearly flat far from the goal (README, presets).
-FAST = {"mu": 5000.0, "beta": 0.01, "kappa": 2.0}
-
-
 def test_certified_analytic_policy_solves_the_circle_swap():
-    """Sampled at 10 Hz the law needs about 190 s (1,870 steps) for the twelve-agent swap."""
-    env = lagav_env.parallel_env("circle", max_cycles=2500, **FAST)
+    """With the presets' defaults (banked set-point rule) the law sampled at 10 Hz swaps the ring."""
+    env = lagav_env.parallel_env("circle", max_cycles=2500)
     obs, _ = env.reset(seed=0)
     policy = AnalyticPolicy(env)
     policy.reset(obs)
@@ -117,7 +111,7 @@ def test_certified_analytic_policy_solves_the_circle_swap():
 
 @pytest.mark.parametrize("scenario", ["circle", "crossing"])
 def test_analytic_policy_drives_the_environment_without_collision(scenario):
-    env = lagav_env.parallel_env(scenario, **FAST)
+    env = lagav_env.parallel_env(scenario)
     obs, _ = env.reset(seed=0)
     policy = AnalyticPolicy(env)
     policy.reset(obs)

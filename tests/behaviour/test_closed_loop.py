@@ -14,7 +14,9 @@ from lagav_env.sim import Diagnostics, SwarmState, advance_batch, kernel_config,
 def head_on(deadlock_escape: bool, alpha: float | None = None) -> Scenario:
     """Two agents swapping along the x axis: a symmetric deadlock of Prop. 5.1."""
     agent = AgentParams(vehicle=DoubleIntegrator(1.0), mu=100.0, kappa=4.0, alpha=alpha or 1.0)
-    params = SwarmParams(agents=(agent, agent), R=6.0, r=2.0, h=5.5, deadlock_escape=deadlock_escape)
+    params = SwarmParams(
+        agents=(agent, agent), R=6.0, r=2.0, h=5.5, deadlock_escape=deadlock_escape, setpoint="paper"
+    )
     q0 = np.array([[-10.0, 0.0], [10.0, 0.0]])
     scenario = Scenario("head_on", params, q0, np.zeros((2, 2)), q0[::-1].copy())
     if alpha is None:
@@ -51,7 +53,7 @@ def test_head_on_stalls_without_eq22_and_passes_with_it():
     assert passed.q[-1, 0, 1] * passed.q[-1, 1, 1] < 0
 
 
-def random_certified(n: int, N: int, seed: int, terrain: bool = False) -> Scenario:
+def random_certified(n: int, N: int, seed: int, terrain: bool = False, setpoint: str = "banked") -> Scenario:
     """N agents at least R apart with random goals, alpha sized so that Prop. 4.3 applies."""
     rng = np.random.default_rng(seed)
     R, r, h = 6.0, 3.0, 5.0
@@ -72,15 +74,16 @@ def random_certified(n: int, N: int, seed: int, terrain: bool = False) -> Scenar
             veh = DoubleIntegrator(1.0 + i % 3)
         kappa = 4.0 + 2 * veh.gamma * veh.lam_hi / veh.lam_lo
         agents.append(AgentParams(vehicle=veh, mu=200.0, kappa=kappa, alpha=1.0))
-    params = SwarmParams(agents=tuple(agents), R=R, r=r, h=h, n=n)
+    params = SwarmParams(agents=tuple(agents), R=R, r=r, h=h, n=n, setpoint=setpoint)
     scenario = Scenario("random", params, spread(), rng.normal(0, 0.2, (N, n)), spread())
     alpha = size_alpha(scenario, margin=0.1)
     return replace(scenario, params=params.with_agents(alpha=alpha))
 
 
+@pytest.mark.parametrize("setpoint", ["banked", "paper"])
 @pytest.mark.parametrize(("n", "terrain"), [(2, False), (2, True), (3, False), (3, True)])
-def test_certified_swarm_keeps_its_guarantees(n, terrain):
-    scenario = random_certified(n, N=8, seed=n, terrain=terrain)
+def test_certified_swarm_keeps_its_guarantees(n, terrain, setpoint):
+    scenario = random_certified(n, N=8, seed=n, terrain=terrain, setpoint=setpoint)
     cert = certify(scenario)
     assert cert.collision_free, cert.report()
     traj = simulate(scenario, 60.0, record_every=0.5)
@@ -88,10 +91,12 @@ def test_certified_swarm_keeps_its_guarantees(n, terrain):
     assert d.min_pair_distance > scenario.params.r
     assert d.ratio_max.max() <= 1.0  # Prop. 4.3(ii) at every step, before the actuator limit
     assert d.saturated_steps.sum() == 0
-    # V is non-increasing up to the discretisation error, and stays below the barrier
-    assert np.all(np.diff(traj.V) <= d.max_lyapunov_increase + 1e-12)
-    assert d.max_lyapunov_increase < 1e-2 * traj.V[0]
-    assert traj.V.max() < cert.sharp.rhs
+    # W = V + banks is non-increasing up to the discretisation error, and stays below the barrier
+    assert traj.W.max() - traj.W[0] <= d.max_energy_excess + 1e-12
+    assert d.max_energy_excess < 1e-2 * traj.W[0]
+    assert traj.W[0] == pytest.approx(cert.sharp.lhs)
+    assert traj.W.max() < cert.sharp.rhs
+    assert np.all(traj.bank >= 0)
 
 
 def test_paper_example_first_500_seconds():
@@ -123,8 +128,9 @@ def test_batch_kernel_matches_single_swarm():
     ag = params.kernel
     cfg = kernel_config(params)
     zeros = np.zeros_like(goal)
-    tanks = np.zeros((B, params.N))
-    advance_batch(q, v, qo, tanks, goal, zeros, zeros, 0.0, 0.01, 500, ag, cfg, tanks, diag, counts, window)
+    banks = np.stack([s.store for s in states])
+    caps = np.stack([s.store_cap for s in states])
+    advance_batch(q, v, qo, banks, goal, zeros, zeros, 0.0, 0.01, 500, ag, cfg, caps, diag, counts, window)
     for b, st in enumerate(states):
         diagnostics = Diagnostics(params.N)
         run_steps(params, st, 0.01, 500, diagnostics, cfg, scenario.goals)
@@ -144,7 +150,7 @@ def test_moving_goal_keeps_V_non_increasing_and_stalls_once_caught_up():
     law, not a fault of the integrator (README, "What an accurate integration shows").
     """
     agent = AgentParams(vehicle=DoubleIntegrator(1.0), mu=50.0, kappa=4.0, alpha=2.0)
-    params = SwarmParams(agents=(agent,), R=6.0, r=2.0, h=5.0)
+    params = SwarmParams(agents=(agent,), R=6.0, r=2.0, h=5.0, setpoint="paper")
     speed = np.array([0.05, 0.02])
 
     def goal_path(t):
@@ -187,7 +193,7 @@ def test_run_steps_advances_time():
 def chase() -> Scenario:
     """One Table I agent whose set-point starts 10 m ahead on the way to a goal 30 m away."""
     agent = AgentParams(vehicle=DoubleIntegrator(3.0), mu=1000.0, kappa=10.0, alpha=0.688, a=2.0, b=1.0)
-    params = SwarmParams(agents=(agent,), R=6.0, r=4.0, h=5.5, packing="paper")
+    params = SwarmParams(agents=(agent,), R=6.0, r=4.0, h=5.5, packing="paper", setpoint="paper")
     return Scenario("chase", params, np.zeros((1, 2)), np.zeros((1, 2)), np.array([[30.0, 0.0]]))
 
 

@@ -71,10 +71,23 @@ def test_tank_margin_covers_the_discrete_increase_of_W(case):
     assert 0.0 <= worst < budget, (worst, budget)
 
 
-def test_setpoint_shield_never_raises_V():
-    env = lagav_env.shield(lagav_env.parallel_env("random", N=20, max_cycles=100), "setpoint")
+def test_setpoint_shield_with_eq6_never_raises_V():
+    env = lagav_env.shield(
+        lagav_env.parallel_env("random", N=20, max_cycles=100, setpoint="paper"), "setpoint"
+    )
     for seed, adversary in enumerate(ADVERSARIES):
         assert run_episode(env, adversary, seed)[3] <= 1e-9
+
+
+@pytest.mark.parametrize("case", ["circle12", "random", "circle12-strong"])
+def test_banked_setpoint_margin_covers_the_discrete_increase_of_W(case):
+    """Under the banked rule W = V + banks rises only by the pair terms' O(dt) error, inside the margin."""
+    name, overrides = CASES[case]
+    env = lagav_env.shield(lagav_env.parallel_env(name, max_cycles=150, **overrides), "setpoint")
+    params = env.scenario.params
+    budget = DEFAULT_MARGIN * ((params.R + params.h) / 2 - params.r)
+    worst = max(run_episode(env, adversary, seed)[3] for seed, adversary in enumerate(ADVERSARIES))
+    assert 0.0 <= worst < budget, (worst, budget)
 
 
 def test_additive_filter_lets_a_collision_through():

@@ -24,14 +24,20 @@ def lone_agent(mass: float = 2.0, mu: float = 100.0, kappa: float = 3.0, vehicle
 
 
 def run_tank(params, v0, u, level, cap, refill, steps=200, dt=0.01):
-    state = SwarmState(np.zeros((1, 2)), np.array([v0], float), np.zeros((1, 2)), tank=np.array([level]))
+    state = SwarmState(
+        np.zeros((1, 2)),
+        np.array([v0], float),
+        np.zeros((1, 2)),
+        store=np.array([level]),
+        store_cap=np.array([cap]),
+    )
     diag = Diagnostics(1)
     cfg = kernel_config(params, mode=MODE_TANK, refill=refill)
     energies = []
     for _ in range(steps):
-        before = (state.v.copy(), state.tank.copy())
-        run_steps(params, state, dt, 1, diag, cfg, u_ext=np.array([u], float), tank_cap=np.array([cap]))
-        energies.append((before, state.v.copy(), state.tank.copy()))
+        before = (state.v.copy(), state.store.copy())
+        run_steps(params, state, dt, 1, diag, cfg, u_ext=np.array([u], float))
+        energies.append((before, state.v.copy(), state.store.copy()))
     return state, diag, energies
 
 
@@ -110,12 +116,17 @@ def test_terrain_vehicle_accounting_is_first_order():
     params = lone_agent(vehicle=veh, kappa=4.0)
     errors = []
     for dt in (0.01, 0.005):
-        state = SwarmState(np.zeros((1, 2)), np.array([[0.5, 0.2]]), np.zeros((1, 2)), tank=np.array([1.0]))
+        state = SwarmState(
+            np.zeros((1, 2)),
+            np.array([[0.5, 0.2]]),
+            np.zeros((1, 2)),
+            store=np.array([1.0]),
+            store_cap=np.array([10.0]),
+        )
         cfg = kernel_config(params, mode=MODE_TANK, refill=1.0)
-        W0 = tank_energy(params, state.q, state.v, state.tank)
-        run_steps(params, state, dt, round(2.0 / dt), Diagnostics(1), cfg, u_ext=np.array([[3.0, 1.0]]),
-                  tank_cap=np.array([10.0]))  # fmt: skip
-        errors.append(abs(tank_energy(params, state.q, state.v, state.tank) - W0))
+        W0 = tank_energy(params, state.q, state.v, state.store)
+        run_steps(params, state, dt, round(2.0 / dt), Diagnostics(1), cfg, u_ext=np.array([[3.0, 1.0]]))
+        errors.append(abs(tank_energy(params, state.q, state.v, state.store) - W0))
     assert errors[1] < 0.7 * errors[0]
 
 
