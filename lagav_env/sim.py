@@ -28,9 +28,9 @@ State per agent: position ``q``, velocity ``v = q'`` and set-point ``q^o``, arra
      the way to its goal (:func:`~lagav_env.control.setpoint.lead_target`) as far as the bank
      pays for the exact rise of ``V^o_i`` (:func:`~lagav_env.control.setpoint.bank_step`), and the
      bank is capped at its capacity (the agent's own share of ``W(0)``, see
-     :meth:`lagav_env.scenario.Scenario.initial_state`). So ``W = V + sum_i B_i`` changes over a step only by the
-     discrete error of the pair terms, what the cap discards and the unrefunded share: see
-     README, "The banked set-point progression".
+     :meth:`lagav_env.scenario.Scenario.initial_state`). So ``W = V + sum_i B_i`` changes over a
+     step only by the discrete error of the pair terms, what the cap discards and the unrefunded
+     share: see README, "The banked set-point progression".
 
 Diagnostics accumulate over every step: the smallest pair distance and its time, the largest
 ``||u_i|| / mu_i`` per agent (before the limit), the number of saturated steps, the steps in
@@ -445,8 +445,8 @@ def advance_batch(
     """:func:`advance` over a batch: every array gains a leading axis B (``ag``, ``cfg`` shared)."""
     for b in range(q.shape[0]):
         advance(
-            q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0, dt, n_steps, ag, cfg, store_cap[b],
-            diag[b], counts[b], window[b],
+            q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0, dt, n_steps, ag, cfg,
+            store_cap[b], diag[b], counts[b], window[b],
         )  # fmt: skip
 
 
