@@ -27,6 +27,20 @@ def _alpha(text: str) -> float | str:
 
 def _add_variant(p: argparse.ArgumentParser) -> None:
     p.add_argument(
+        "--variant",
+        choices=("paper", "certified"),
+        default=None,
+        help="'paper': Table I and eq. (6) as printed (the default); 'certified': the valid packing bound, "
+        "alpha sized so that eq. (17) holds (5 %% margin) and the banked set-point rule. Overrides the "
+        "options below",
+    )
+    p.add_argument(
+        "--setpoint",
+        choices=("paper", "banked"),
+        default="paper",
+        help="set-point rule: 'paper' = eq. (6) as printed (default), 'banked' = the package's banked rule",
+    )
+    p.add_argument(
         "--alpha",
         type=_alpha,
         default="table",
@@ -45,9 +59,12 @@ def _add_variant(p: argparse.ArgumentParser) -> None:
 
 
 def _variant(args: argparse.Namespace):
-    from lagav_env.reproduce import Variant
+    from lagav_env.reproduce import VARIANTS, Variant
 
+    if args.variant is not None:
+        return VARIANTS[args.variant]
     return Variant(
+        setpoint=args.setpoint,
         alpha=args.alpha,
         packing=args.packing,
         margin=args.margin,
@@ -67,6 +84,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         progress=not args.quiet,
         method=args.method,
+        compare="paper" if args.variant == "certified" else None,
     )
     print(table(summary))
     print(

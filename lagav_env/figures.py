@@ -107,8 +107,9 @@ def plot_fig3(
     colors: Sequence[Any] | None = None,
     labels: Sequence[str] | None = None,
     lim: float | None = 30.0,
+    note: str | None = None,
 ) -> Path:
-    """Draw a run the way the paper's Fig. 3 does and save it.
+    """Draw a run the way the paper's Fig. 3 does and save it; ``note`` is added to the suptitle.
 
     Panel (a) shows the positions at ``windows[0]``; panel ``k >= 1`` shows every recorded sample
     with ``windows[k-1] <= t <= windows[k]`` as one line per agent. Each panel marks the positions
@@ -244,6 +245,8 @@ def plot_fig3(
     suptitle = f"{N} agents; circles of radius r/2 = {r / 2:g} m at the end of each window, x = goals"
     if n > 2:
         suptitle += f"\nx-y projection of an n = {n} run"
+    if note:
+        suptitle += f"\n{note}"
     fig.suptitle(suptitle, fontsize=10)
     return _save(fig, path)
 
@@ -338,11 +341,16 @@ def plot_diagnostics(
     ax_v.plot(t[finite_v], V[finite_v], color="tab:purple", lw=1.0)
     if t.size == 1:
         ax_v.plot(t, V, "o", color="tab:purple")
+    W = np.asarray(getattr(traj, "W", V), dtype=float)
+    banked = W.shape == V.shape and not np.allclose(W, V)
+    if banked:  # the banked set-point rule: W = V + banks is what must stay below the barrier
+        ax_v.plot(t[finite_v], W[finite_v], color="tab:green", lw=1.0, label="W = V + banks")
+        ax_v.legend(loc="best", fontsize=8)
     pos = V[finite_v]
     if pos.size and np.all(pos > 0) and pos.max() / pos.min() > 100.0:
         ax_v.set_yscale("log")
     ax_v.set_ylabel("V")
-    ax_v.set_title("(2) V(t), eq. (18)", fontsize=10)
+    ax_v.set_title("(2) V(t), eq. (18)" + (", and W with the banks" if banked else ""), fontsize=10)
 
     # (3) largest ||u_i|| / mu_i per interval; log scale when the values sit far below the limit
     if ratio.size:

@@ -11,7 +11,7 @@ import numpy as np
 
 from lagav_env import paper
 from lagav_env.control.design import certify, size_alpha
-from lagav_env.params import Packing
+from lagav_env.params import Packing, SetpointRule
 from lagav_env.rollout import Trajectory, simulate
 from lagav_env.scenario import Scenario
 from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD
@@ -27,16 +27,18 @@ class Variant:
     """Which version of the example to run.
 
     ``alpha``: a number, ``"table"`` (0.688 as printed), ``"certified"`` (sized by eq. (17)) or
-    ``"certified-sharp"`` (sized by the sharp form), both with relative ``margin``.
+    ``"certified-sharp"`` (sized by the sharp form), both with relative ``margin``; ``setpoint``:
+    eq. (6) as printed (``"paper"``) or the banked rule.
     """
 
     alpha: float | str = "table"
     packing: Packing = "paper"
     margin: float = 0.1
     deadlock_escape: bool = True
+    setpoint: SetpointRule = "paper"
 
     def scenario(self) -> Scenario:
-        base = paper.section_vi(packing=self.packing)
+        base = paper.section_vi(packing=self.packing, setpoint=self.setpoint)
         if self.alpha == "table":
             alpha = paper.ALPHA_TABLE_I
         elif self.alpha in ("certified", "certified-sharp"):
@@ -48,8 +50,20 @@ class Variant:
             )
         else:
             alpha = float(self.alpha)
-        scenario = paper.section_vi(alpha=alpha, packing=self.packing)
+        scenario = paper.section_vi(alpha=alpha, packing=self.packing, setpoint=self.setpoint)
         return replace(scenario, params=replace(scenario.params, deadlock_escape=self.deadlock_escape))
+
+
+#: The named versions of the example (``lagav reproduce --variant``). ``paper``: Table I and eq. (6)
+#: as printed, flaws included. ``certified``: the valid packing bound, alpha sized so that eq. (17)
+#: holds with 5 % to spare (the most the initial speeds of 2 m/s leave: 10 % has no alpha > 0), and
+#: the banked set-point rule.
+VARIANTS = {
+    "paper": Variant(),
+    "certified": Variant(alpha="certified", packing="valid", margin=0.05, setpoint="banked"),
+}
+#: The paper's account of its run (Section VI), for the side-by-side comparison.
+NARRATIVE = "agents 8, 10, 11, 12 near their goals within 400 s; 2, 4, 7 the slowest"
 
 
 def arrival_times(traj: Trajectory, tolerance: float = ARRIVAL_TOLERANCE) -> list[float | None]:
@@ -92,8 +106,14 @@ def summarize(scenario: Scenario, traj: Trajectory, wall_seconds: float) -> dict
         "saturation_active": bool(d.saturated_steps.sum() > 0),
         "saturated_steps": d.saturated_steps.tolist(),
         "deadlock_escape_steps": d.deadlock_steps.tolist(),
+        "setpoint": params.setpoint,
         "V0": float(traj.V[0]),
         "V_final": float(traj.V[-1]),
+        "W0": float(traj.W[0]),
+        "W_final": float(traj.W[-1]),
+        "bank_final": traj.bank[-1].tolist(),
+        "max_energy_increase": d.max_energy_excess,
+        "certificate_margin": cert.sharp.margin,
         "max_lyapunov_increase": d.max_lyapunov_increase,
         "max_lyapunov_increase_time": d.max_lyapunov_increase_time,
         "distance_to_goal": {f"{t:g}": traj.distance_to_goal(t).tolist() for t in report_times},
@@ -109,7 +129,10 @@ def table(summary: dict) -> str:
         ("alpha / packing", f"{summary['alpha']:.4g} / {summary['packing']}"),
         ("Nbar eq.(15) / valid", f"{summary['nbar']} / {summary['nbar_valid']}"),
         ("eq.(17) lhs < rhs", f"{c['eq17']['lhs']:.3f} < {c['eq17']['rhs']:.3f}: {c['eq17']['holds']}"),
-        ("sharp V(0) < rhs", f"{c['sharp']['lhs']:.3f} < {c['sharp']['rhs']:.3f}: {c['sharp']['holds']}"),
+        (
+            f"sharp {c['form']} < rhs",
+            f"{c['sharp']['lhs']:.3f} < {c['sharp']['rhs']:.3f}: {c['sharp']['holds']}",
+        ),
         ("certified", str(c["collision_free"])),
         ("dt / method", f"{summary['dt']} / {summary['method']}"),
         ("simulated / wall (s)", f"{summary['sim_seconds']:.0f} / {summary['wall_seconds']:.1f}"),
@@ -119,15 +142,29 @@ def table(summary: dict) -> str:
             f"(r = {summary['r']})",
         ),
         ("max ||u_i||/mu_i", f"{summary['max_control_ratio']:.4f}"),
+        ("set-point rule", summary["setpoint"]),
         ("V(0) -> V(end)", f"{summary['V0']:.4f} -> {summary['V_final']:.4f}"),
-        ("max increase of V", f"{summary['max_lyapunov_increase']:.3e}"),
+        ("W = V + banks", f"{summary['W0']:.4f} -> {summary['W_final']:.4f}"),
+        (
+            "max rise of W over W(0)",
+            f"{summary['max_energy_increase']:.3e} (certificate margin {summary['certificate_margin']:.4f})",
+        ),
+        ("max one-step rise", f"{summary['max_lyapunov_increase']:.3e}"),
     ]
     for t, dist in summary["distance_to_goal"].items():
         rows.append((f"dist. to goal at {t} s", " ".join(f"{x:.1f}" for x in dist)))
-    arrivals = ["-" if a is None else f"{a:.0f}" for a in summary["arrival_time"]]
-    rows.append((f"arrival (<{summary['arrival_tolerance']} m) s", " ".join(arrivals)))
+    rows.append((f"arrival (<{summary['arrival_tolerance']} m) s", _arrivals(summary["arrival_time"])))
+    compare = summary.get("compared_with")
+    if compare:
+        rows.append((f"  {compare['variant']} variant", _arrivals(compare["arrival_time"])))
+        rows.append(("  paper's narrative", NARRATIVE))
+        rows.append(("  in short", summary["comparison"]))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def _arrivals(times: list[float | None]) -> str:
+    return " ".join("-" if a is None else f"{a:.0f}" for a in times)
 
 
 def reproduce(
@@ -139,14 +176,37 @@ def reproduce(
     figures: bool = True,
     progress: bool = True,
     method: str = DEFAULT_METHOD,
+    compare: str | None = None,
 ) -> dict:
-    """Run the example, write ``summary.json``, ``trajectories.npz`` and the figures to ``out``."""
+    """Run the example, write ``summary.json``, ``trajectories.npz`` and the figures to ``out``.
+
+    ``compare``: the name of another of :data:`VARIANTS`, run too (without files) so that the
+    summary (``compared_with``) and the figure set its arrival times beside this run's.
+    """
     scenario = variant.scenario()
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     traj = simulate(scenario, duration, dt=dt, record_every=record_every, progress=progress, method=method)
     wall = time.perf_counter() - start
     summary = summarize(scenario, traj, wall)
+    note = None
+    if compare is not None:
+        other = simulate(VARIANTS[compare].scenario(), duration, dt=dt, record_every=record_every,
+                         progress=progress, method=method)  # fmt: skip
+        d = other.diagnostics
+        summary["compared_with"] = {
+            "variant": compare,
+            "arrival_time": arrival_times(other),
+            "min_pair_distance": d.min_pair_distance,
+            "distance_to_goal_at_400": other.distance_to_goal(400.0).tolist(),
+        }
+        home = sum(a is not None and a <= 400.0 for a in summary["arrival_time"])
+        home_other = sum(a is not None and a <= 400.0 for a in summary["compared_with"]["arrival_time"])
+        note = (
+            f"within {ARRIVAL_TOLERANCE} m of their goals by 400 s: {home}/{scenario.params.N} here, "
+            f"{home_other} in the {compare} variant; the paper says {NARRATIVE}"
+        )
+        summary["comparison"] = note
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     np.savez_compressed(
         out / "trajectories.npz",
@@ -156,11 +216,13 @@ def reproduce(
         v=traj.v,
         qo=traj.qo,
         V=traj.V,
+        bank=traj.bank,
+        W=traj.W,
         goals=traj.goals,
     )
     if figures:
         from lagav_env import figures as fig
 
-        fig.plot_fig3(traj, scenario.params.r, out / "fig3.png")
+        fig.plot_fig3(traj, scenario.params.r, out / "fig3.png", note=note)
         fig.plot_diagnostics(traj, scenario.params.r, scenario.params.column("mu"), out / "diagnostics.png")
     return summary
