@@ -56,20 +56,40 @@ def _add_variant(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--margin", type=float, default=0.1, help="relative margin for --alpha certified*")
     p.add_argument("--no-deadlock-escape", action="store_true", help="disable eq. (22)")
+    p.add_argument(
+        "--layout",
+        metavar="FILE.json",
+        help="your own swarm instead of Section VI: a JSON object with 'starts' and 'goals' ((N, 2) or "
+        "(N, 3) lists), optionally 'velocities' and any override of the custom preset (mu, kappa, ...)",
+    )
 
 
-def _variant(args: argparse.Namespace):
+def _scenario(args: argparse.Namespace):
+    """The scenario the options ask for: a ``--layout`` file, a named ``--variant`` or Section VI
+    with the individual options."""
+    if args.layout is not None:
+        import numpy as np
+
+        from lagav_env.scenarios import make_scenario
+
+        try:
+            layout = json.loads(Path(args.layout).read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise ValueError(f"--layout {args.layout}: {err}") from None
+        if not isinstance(layout, dict):
+            raise ValueError(f"--layout {args.layout}: a JSON object with 'starts' and 'goals' expected")
+        return make_scenario("custom", np.random.default_rng(0), **layout)
     from lagav_env.reproduce import VARIANTS, Variant
 
     if args.variant is not None:
-        return VARIANTS[args.variant]
+        return VARIANTS[args.variant].scenario()
     return Variant(
         setpoint=args.setpoint,
         alpha=args.alpha,
         packing=args.packing,
         margin=args.margin,
         deadlock_escape=not args.no_deadlock_escape,
-    )
+    ).scenario()
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -77,7 +97,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     summary = reproduce(
         Path(args.out),
-        _variant(args),
+        _scenario(args),
         duration=args.duration,
         dt=args.dt,
         record_every=args.record_every,
@@ -97,7 +117,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _certify(args: argparse.Namespace) -> int:
     from lagav_env.control.design import certify
 
-    cert = certify(_variant(args).scenario())
+    cert = certify(_scenario(args))
     print(json.dumps(cert.as_dict(), indent=2) if args.json else cert.report())
     return 0
 

@@ -1,4 +1,4 @@
-"""The paper's Section VI example, run in full and summarised (``lagav reproduce``)."""
+"""The paper's Section VI example (or any scenario), run in full and summarised (``lagav reproduce``)."""
 
 from __future__ import annotations
 
@@ -114,6 +114,8 @@ def summarize(scenario: Scenario, traj: Trajectory, wall_seconds: float) -> dict
         "bank_final": traj.bank[-1].tolist(),
         "max_energy_increase": d.max_energy_excess,
         "certificate_margin": cert.sharp.margin,
+        # the certificate with the run's measured rise of W as its reserve: covers this discrete run
+        "certified_with_measured_rise": certify(scenario, reserve=d.max_energy_excess).collision_free,
         "max_lyapunov_increase": d.max_lyapunov_increase,
         "max_lyapunov_increase_time": d.max_lyapunov_increase_time,
         "distance_to_goal": {f"{t:g}": traj.distance_to_goal(t).tolist() for t in report_times},
@@ -149,6 +151,7 @@ def table(summary: dict) -> str:
             "max rise of W over W(0)",
             f"{summary['max_energy_increase']:.3e} (certificate margin {summary['certificate_margin']:.4f})",
         ),
+        ("certified with that rise", str(summary["certified_with_measured_rise"])),
         ("max one-step rise", f"{summary['max_lyapunov_increase']:.3e}"),
     ]
     for t, dist in summary["distance_to_goal"].items():
@@ -169,7 +172,7 @@ def _arrivals(times: list[float | None]) -> str:
 
 def reproduce(
     out: Path,
-    variant: Variant = Variant(),
+    scenario: Scenario | None = None,
     duration: float = paper.DURATION,
     dt: float = DEFAULT_DT,
     record_every: float = 1.0,
@@ -178,12 +181,13 @@ def reproduce(
     method: str = DEFAULT_METHOD,
     compare: str | None = None,
 ) -> dict:
-    """Run the example, write ``summary.json``, ``trajectories.npz`` and the figures to ``out``.
+    """Run ``scenario`` (default: the paper variant of Section VI), write ``summary.json``,
+    ``trajectories.npz`` and the figures to ``out``.
 
-    ``compare``: the name of another of :data:`VARIANTS`, run too (without files) so that the
-    summary (``compared_with``) and the figure set its arrival times beside this run's.
+    ``compare``: the name of one of :data:`VARIANTS`, run too (without files) so that the summary
+    (``compared_with``) and the figure set its arrival times beside this run's.
     """
-    scenario = variant.scenario()
+    scenario = VARIANTS["paper"].scenario() if scenario is None else scenario
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     traj = simulate(scenario, duration, dt=dt, record_every=record_every, progress=progress, method=method)

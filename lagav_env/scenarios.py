@@ -14,18 +14,22 @@ Presets
 =========== == ========================================= ======================== ==========
 name        n  what                                      own overrides (default)  max_cycles
 =========== == ========================================= ======================== ==========
-paper12     2  Section VI / Table I, exactly             ``alpha`` (0.688),       2000
-                                                         ``packing`` ("paper")
-circle      2  N on a circle, goals antipodal            ``N`` (12), ``radius``,  600
+paper12     2  Section VI / Table I, exactly (eq. (6)    ``alpha`` (0.688),       2000
+               as printed)                               ``packing`` ("paper")
+circle      2  N on a circle, goals antipodal            ``N`` (12), ``radius``,  2000
                                                          ``jitter`` (0 m)
-random      2  random starts and goals in a square box   ``N`` (20), ``side``     600
-crossing    2  two single-file streams crossing at 0     ``N`` (12, even),        600
+random      2  random starts and goals in a square box   ``N`` (20), ``side``     2000
+crossing    2  two single-file streams crossing at 0     ``N`` (12, even),        2000
                                                          ``angle`` (90 deg),
                                                          ``spacing`` (1.5 R)
-sphere3d    3  N on a sphere (Fibonacci), antipodal      ``N`` (12), ``radius``   600
+sphere3d    3  N on a sphere (Fibonacci), antipodal      ``N`` (12), ``radius``   2000
 formation   2  grid whose goals move (Remark 3.1)        ``N`` (9), ``speed``     1000
                                                          (0.05 m/s), ``heading``
                                                          (0 deg)
+custom      2  your own layout from arrays (N, 2) or     ``starts``, ``goals``,   2000
+            /3 (N, 3)                                    ``velocities`` (rest);
+                                                         default: four agents
+                                                         swap a square's corners
 =========== == ========================================= ======================== ==========
 
 ``env_defaults`` of every preset is ``{"dt": 0.1, "max_cycles": ...}``: the environment step (s)
@@ -41,8 +45,8 @@ key                 default               meaning
 ``r``               2.0                   avoidance radius (m)
 ``h``               5.0                   full-avoidance radius of eq. (10), ``r <= h < R``
 ``mass``            1.0                   kg; one number or a sequence of N (heterogeneous)
-``mu``              20.0                  actuation limit of eq. (2) (N); number or sequence of N
-``kappa``           4.0                   damping of eq. (3)
+``mu``              500.0                 actuation limit of eq. (2) (N); number or sequence of N
+``kappa``           2.0                   damping of eq. (3)
 ``alpha``           None                  objective level of eq. (5); None: sized (see below)
 ``beta``            1.0                   objective slope of eq. (5)
 ``a``, ``b``        0.0, 1.0              eq. (7); ``a = 0`` starts the set-point at the goal
@@ -53,6 +57,12 @@ key                 default               meaning
 ``packing``         "valid"               neighbour bound behind mubar (eq. 16)
 ``deadlock_escape`` True                  apply eq. (22)
 ``vehicle``         "double_integrator"   or "terrain": ``TerrainVehicle(mass, 0.2, 0.5, n)``
+``setpoint``        "banked"              set-point rule: "banked" or "paper" (eq. (6) as printed)
+``lead``            3.0                   banked rule: lead ahead of the agent, in alpha / beta
+``crowd_lead``      6.0                   banked rule: lead when the sensed avoidance force
+                                          reaches mubar beta, in alpha / beta
+``turn``            90.0                  banked rule: turn to the right (degrees) while
+                                          neighbours oppose the way to the goal
 =================== ===================== ====================================================
 
 With ``alpha=None`` the common ``alpha`` is sized by
@@ -60,20 +70,18 @@ With ``alpha=None`` the common ``alpha`` is sized by
 at the preset's initial state and :func:`lagav_env.control.design.certify` proves the preset
 collision-free (Prop. 4.3): every preset except ``paper12`` starts at rest with all pairs at least
 ``R`` apart. (Overriding ``packing="paper"`` or a large ``alpha`` voids that proof; ``certify``
-says which premise fails.) The price is the paper's: the arctan objective (5) with a small
-``alpha`` is flat far from its set-point, so with ``a = 0`` (set-point at the goal) agents far
-from their goals accelerate slowly.
+says which premise fails.)
 
-WARNING: measured with :func:`lagav_env.rollout.simulate` (step 0.01 s), the analytic controller
-with these defaults makes no visible progress within ``max_cycles``: on ``circle`` the mean
-distance to goal is 24.34 m at t = 0 and still 24.34 m at t = 600 s (the objective force at
-24 m is about 4e-5 N). ``a = 99`` (set-point near the start) buys about 0.4 m before the
-rate limit of eq. (6) stalls the set-point. This is the trade-off of the paper itself
-(DESIGN.md section 2), not a bug of the presets: a certified ``alpha`` makes the objective flat.
+The set-point rule is the banked progression (``setpoint="banked"``, with ``lead``, ``crowd_lead``
+and ``turn`` of :class:`~lagav_env.params.AgentParams`); ``setpoint="paper"`` is eq. (6) as printed,
+under which, with a certified ``alpha``, agents come to rest on their set-points far from their
+goals (README, "The banked set-point progression"). The actuation (``mu = 500`` N for 1 kg,
+``kappa = 2``) and the episodes (200 s) are chosen so that the certified law does the task within
+the episode where it can: measured by ``python bench/banked_presets.py``, the README's table.
 
 With ``vehicle="terrain"`` the given ``kappa`` is kept; if it does not exceed
 ``gamma lam_hi / lam_lo`` (eq. 3), :class:`~lagav_env.params.AgentParams` raises. The defaults
-(``kappa = 4``, terrain amplitude 0.2 m, wavenumber 0.5 /m) are far inside the bound.
+(``kappa = 2``, terrain amplitude 0.2 m, wavenumber 0.5 /m) are far inside the bound.
 """
 
 from __future__ import annotations
@@ -279,8 +287,10 @@ def _assemble(
     q0: np.ndarray,
     goals: np.ndarray,
     goal_path: Callable[[float], np.ndarray] | None = None,
+    v0: np.ndarray | None = None,
 ) -> Scenario:
-    """Agents, swarm and scenario at rest from validated ``values``; size ``alpha`` if it is None."""
+    """Agents, swarm and scenario (at rest unless ``v0``) from validated ``values``; size ``alpha``
+    if it is None."""
     N, n = q0.shape
     mass = _per_agent("mass", values["mass"], N)
     mu = _per_agent("mu", values["mu"], N)
@@ -314,7 +324,7 @@ def _assemble(
         deadlock_escape=bool(values["deadlock_escape"]),
         setpoint=values["setpoint"],
     )
-    scenario = Scenario(name, params, q0, np.zeros_like(q0), goals, goal_path)
+    scenario = Scenario(name, params, q0, np.zeros_like(q0) if v0 is None else v0, goals, goal_path)
     if values["alpha"] is None:
         sized = size_alpha(scenario, form="eq17", margin=0.1)
         scenario = replace(scenario, params=params.with_agents(alpha=sized))
@@ -573,6 +583,43 @@ def build_formation(rng: np.random.Generator, N: Any, speed: Any, heading: Any, 
     return _assemble("formation", values, q0, path(0.0), goal_path=path)
 
 
+#: The default layout of ``custom``: four agents swapping the corners of a square of side 2 R.
+CUSTOM_EXAMPLE = {"starts": [[-6.0, -6.0], [6.0, -6.0], [6.0, 6.0], [-6.0, 6.0]],
+                  "goals": [[6.0, 6.0], [-6.0, 6.0], [-6.0, -6.0], [6.0, -6.0]]}  # fmt: skip
+
+
+def build_custom(
+    rng: np.random.Generator, starts: Any, goals: Any, velocities: Any, **common: Any
+) -> Scenario:
+    """Your own layout: ``starts`` and ``goals``, arrays (or nested lists) of shape (N, n) with
+    n = 2 or 3, and optional initial ``velocities`` of the same shape (default: at rest).
+
+    Per-agent ``mass`` and ``mu`` take a sequence of N, as in every preset. Starts and goals may
+    be anywhere (``certify`` says whether the start is covered: agents closer than R void eq. (17),
+    and coincident starts are refused). ``rng`` is unused. Defaults: :data:`CUSTOM_EXAMPLE`.
+    """
+    del rng
+    q0 = _layout("starts", starts)
+    N, n = q0.shape
+    goals = _layout("goals", goals, (N, n))
+    v0 = np.zeros((N, n)) if velocities is None else _layout("velocities", velocities, (N, n))
+    return _assemble("custom", _common(common), q0, goals, v0=v0)
+
+
+def _layout(name: str, value: Any, shape: tuple[int, int] | None = None) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers of shape (N, n), got {value!r}") from None
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3) or arr.shape[0] < 1:
+        raise ValueError(f"{name} must have shape (N, 2) or (N, 3), got {arr.shape}")
+    if shape is not None and arr.shape != shape:
+        raise ValueError(f"{name} must have the shape of starts {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return arr
+
+
 def _env(max_cycles: int) -> dict[str, Any]:
     return {"dt": ENV_DT, "max_cycles": max_cycles}
 
@@ -596,24 +643,24 @@ PRESETS: dict[str, Preset] = {
         build_circle,
         "N agents on a circle, goals antipodal",
         {"N": 12, "radius": None, "jitter": 0.0},
-        600,
+        2000,
     ),
     "random": _preset(
-        "random", build_random, "random starts and goals in a square box", {"N": 20, "side": None}, 600
+        "random", build_random, "random starts and goals in a square box", {"N": 20, "side": None}, 2000
     ),
     "crossing": _preset(
         "crossing",
         build_crossing,
         "two single-file streams crossing at the origin",
         {"N": 12, "angle": 90.0, "spacing": None},
-        600,
+        2000,
     ),
     "sphere3d": _preset(
         "sphere3d",
         build_sphere3d,
         "N agents on a sphere in 3-D, goals antipodal",
         {"N": 12, "radius": None},
-        600,
+        2000,
     ),
     "formation": _preset(
         "formation",
@@ -621,6 +668,13 @@ PRESETS: dict[str, Preset] = {
         "grid formation tracking slowly moving goals (Remark 3.1)",
         {"N": 9, "speed": 0.05, "heading": 0.0},
         1000,
+    ),
+    "custom": _preset(
+        "custom",
+        build_custom,
+        "your own starts and goals (2-D or 3-D)",
+        {**CUSTOM_EXAMPLE, "velocities": None},
+        2000,
     ),
 }
 

@@ -10,10 +10,12 @@ R: the shields are as decentralized as the paper's law.
 mode       the policy chooses (action in [-1, 1]^n)  guarantee
 ========== ========================================= ============================================
 setpoint   a waypoint ``q_i + L a_i`` (``L`` =       Prop. 4.3 unchanged: the paper's law (3)
-           ``waypoint_range``, default R); the law   drives the agent, eq. (6) rate-limits its
-           and eq. (6) move the set-point toward it  set-point toward the waypoint, so
-                                                     ``dV/dt <= 0`` whatever the policy does
-tank       an objective force ``u^L_i = mubar_i      the tank certificate (DESIGN.md 4(b)):
+           ``waypoint_range``, default R); the law   drives the agent, and its set-point moves
+           and the swarm's set-point rule move the   toward the waypoint only as far as the
+           set-point toward it                       agent's bank (banked rule) or eq. (6) pays,
+                                                     so ``W = V + banks`` does not rise whatever
+                                                     the policy does
+tank       an objective force ``u^L_i = mubar_i      the tank certificate:
            beta_i a_i``, paid from a per-agent       ``W(0) < (R + h)/2 - r`` keeps every pair
            energy tank; ``u = s u^L + u^a - kappa    apart; ``||u_i|| <= mu_i`` by Prop. 4.4
            q'`` with ``s`` in [0, 1] the scale the
@@ -41,16 +43,18 @@ packing bound. ``strict=True`` raises with the failing conditions; otherwise it 
 reports ``info[agent]["certified"] = False``. ``additive`` is never certified (and refuses
 ``strict=True``).
 
-Observations gain, at the end of the base layout: ``setpoint`` (n,), ``q^o_i - q_i``, in set-point
-mode; ``tank`` (1,), the tank's fill ``T_i / Tbar_i``, in tank mode. ``info[agent]`` gains
-``shield_active`` (the shield overrode the policy at some kernel step: eq. (6)'s rate limit held
-the set-point back from the waypoint, which is its normal operation; the tank scaled a non-zero
+Observations gain, at the end of the base layout: ``setpoint`` (n,), ``q^o_i - q_i``, and under
+the banked set-point rule ``bank`` (1,), the bank's fill ``B_i / capacity_i``, in set-point mode;
+``tank`` (1,), the tank's fill ``T_i / Tbar_i``, in tank mode. ``info[agent]`` gains
+``shield_active`` (the shield overrode the policy at some kernel step: the set-point rule held the
+set-point back from its target, which is its normal operation; the tank scaled a non-zero
 ``u^L`` back; the additive filter's avoidance term acted or its clip bound),
 ``shield_delta`` (the largest override: metres of set-point held back; ``(1 - s) ||u^L|| / mu``;
-``||u - u^L|| / mu``), ``certified`` (the reset's certificate, and ``W`` has kept below the barrier since),
-``w_increase`` (the largest ``W(t) - W(0)`` so far in the
-episode, ``V`` of eq. (18) for the set-point shield: the discrete error the margin must cover),
-``w_step_increase`` (the largest one-step increase) and, in tank mode, ``tank`` (the level).
+``||u - u^L|| / mu``), ``certified`` (the reset's certificate, and ``W`` has kept below the barrier
+since), ``w_increase`` (the largest ``W(t) - W(0)`` so far in the episode, ``W = V + banks`` of
+eq. (18) for the set-point shield: the discrete error the margin must cover),
+``w_step_increase`` (the largest one-step increase) and ``tank`` (tank mode) or ``bank``
+(set-point mode, banked rule), the level.
 """
 
 from __future__ import annotations
@@ -80,11 +84,11 @@ from lagav_env.sim import (
 )
 
 SHIELD_MODES = {
-    "setpoint": "policy picks waypoints; the paper's law and eq. (6) do the rest (Prop. 4.3)",
+    "setpoint": "policy picks waypoints; the paper's law and its set-point rule do the rest (Prop. 4.3)",
     "tank": "policy picks the objective force; energy tanks keep W non-increasing (tank certificate)",
     "additive": "clip(u^L + u^a - kappa q'): NO guarantee, for comparison only",
 }
-#: Default share of the damping's dissipation that refills a tank (DESIGN.md 4(b)'s rho). With 1,
+#: Default share of the damping's dissipation that refills a tank (the rho of README, "Shields"). With 1,
 #: W is constant in continuous time (still W(t) <= W(0)): a tank gets back what the damping takes
 #: from the motion it paid for, so agents can travel any distance on a fixed budget; below 1 every
 #: metre drains it. Measured (one agent, the tank of the N = 8 circle, mu = 200 N, kappa = 1, 40 m

@@ -384,18 +384,8 @@ def advance(
                 if banked:
                     for k in range(n):
                         ui[k] = ua[i, k]
-                    lead_target(
-                        q,
-                        g,
-                        i,
-                        ui,
-                        ag.lead[i],
-                        ag.crowd_lead[i],
-                        ag.turn[i],
-                        ag.mubar[i] * ag.beta[i],
-                        uL,
-                        uoi,
-                    )
+                    scale = ag.mubar[i] * ag.beta[i]  # the objective's largest force
+                    lead_target(q, g, i, ui, ag.lead[i], ag.crowd_lead[i], ag.turn[i], scale, uL, uoi)
                     for k in range(n):
                         g[k] = uL[k]
                 gap = 0.0

@@ -71,6 +71,8 @@ class Certificate:
     #: The energy the sharp form bounds: ``"V(0)"`` (eq. (6) as printed), ``"W(0) = V(0) + banks"``
     #: (the banked set-point rule) or ``"W(0) = V^a + tanks + KE"`` (the tank shield).
     form: str = "V(0)"
+    #: The allowance for the discrete rise of the energy added to both left sides (0: none).
+    reserve: float = 0.0
 
     @property
     def actuation_bounded(self) -> bool:
@@ -102,8 +104,9 @@ class Certificate:
         lines = [
             f"{form}: {self.eq17.lhs:.4f} < {self.eq17.rhs:.4f} ? {self.eq17.holds} "
             f"(margin {self.eq17.margin:+.4f}; kinetic part {self.kinetic_part:.4f})",
-            f"sharp {self.form} = {self.sharp.lhs:.4f} < {self.sharp.rhs:.4f} ? {self.sharp.holds} "
-            f"(margin {self.sharp.margin:+.4f})",
+            f"sharp {self.form} = {self.V0:.4f}"
+            + (f" + reserve {self.reserve:.3g}" if self.reserve else "")
+            + f" < {self.sharp.rhs:.4f} ? {self.sharp.holds} (margin {self.sharp.margin:+.4f})",
         ]
         lines += [f"premise failed: {p}" for p in self.failed_premises]
         verdict = f"collision-free by {self.name}" if self.collision_free else f"NOT covered by {self.name}"
@@ -149,11 +152,16 @@ def start_energy(scenario: Scenario) -> float:
     return lyapunov(scenario.params, state.q, state.v, state.qo) + float(state.store.sum())
 
 
-def certify(scenario: Scenario, eta0: np.ndarray | None = None) -> Certificate:
+def certify(scenario: Scenario, eta0: np.ndarray | None = None, reserve: float = 0.0) -> Certificate:
     """Evaluate Prop. 4.3 for ``scenario``'s initial state.
 
     ``eta0`` (N,) are the initial-speed bounds of eq. (17); by default the actual initial speeds.
+    ``reserve`` (>= 0) is added to the left side of both forms: the allowance for the rise of the
+    energy that a discrete run shows (``Diagnostics.max_energy_excess`` at the chosen step), so that
+    the certificate covers the simulated run and not only the continuous law.
     """
+    if not (isinstance(reserve, (int, float)) and math.isfinite(reserve) and reserve >= 0):
+        raise ValueError(f"reserve must be a finite number >= 0, got {reserve!r}")
     params = scenario.params
     state = scenario.initial_state()
     speeds = np.linalg.norm(state.v, axis=1)
@@ -162,7 +170,7 @@ def certify(scenario: Scenario, eta0: np.ndarray | None = None) -> Certificate:
         raise ValueError(f"eta0 must be {params.N} finite non-negative speed bounds, got {eta0!r}")
     rhs = barrier(params)
     kinetic = float(kinetic_terms(params, eta0).sum())
-    eq17 = Inequality(float(params.column("alpha").sum()) + kinetic, rhs)
+    eq17 = Inequality(float(params.column("alpha").sum()) + kinetic + reserve, rhs)
     W0 = start_energy(scenario)
     min_sep, premises = _start_premises(params, state.q, speeds)
     premises["initial speeds <= eta0"] = bool(np.all(speeds <= eta0 + 1e-12))
@@ -170,13 +178,14 @@ def certify(scenario: Scenario, eta0: np.ndarray | None = None) -> Certificate:
     failed = tuple(name for name, ok in premises.items() if not ok)
     return Certificate(
         eq17=eq17,
-        sharp=Inequality(W0, rhs),
+        sharp=Inequality(W0 + reserve, rhs),
         premises=premises,
         failed_premises=failed,
         min_initial_separation=min_sep,
         kinetic_part=kinetic,
         V0=W0,
         form="W(0) = V(0) + banks" if params.setpoint == "banked" else "V(0)",
+        reserve=float(reserve),
     )
 
 

@@ -1,6 +1,8 @@
 """Set-point progression, eqs. (6), (7) and the deadlock escape (22).
 
-The set-point ``q^o`` moves toward the goal ``q*``. Eq. (6):
+The set-point ``q^o`` moves toward the goal ``q*``. Eq. (6), the rule of the paper
+(``setpoint="paper"``; the package's default is the banked progression, :func:`bank_step` and
+:func:`lead_target`, whose derivation is in the README, "The banked set-point progression"):
 
 * if moving ``q^o`` toward ``q*`` would raise ``V^o`` (``dV^o/dq^o . (q* - q^o) > 0``), its speed
   is ``eps kappa / mubar * ||q'||^2 / ||dV^o/dq^o||`` along ``(q* - q^o) / ||q* - q^o||``;
@@ -9,7 +11,7 @@ The set-point ``q^o`` moves toward the goal ``q*``. Eq. (6):
 The rate limit caps the growth of ``V^o`` by ``eps kappa ||q'||^2 / mubar``, which the damping
 pays for, so ``dV/dt <= 0`` in eq. (19) whatever the goal does.
 
-**Discrete form** (a deliberate deviation, DESIGN.md section 3). Eq. (6) switches branches on a
+**Discrete form** (a deliberate deviation from a naive step). Eq. (6) switches branches on a
 surface that an explicit step overshoots, and its fast branch can push ``q^o`` across the cone
 of ``V^o`` at ``q = q^o``; both let a naive step raise ``V``. :func:`setpoint_step` moves
 ``q^o`` along ``q* - q^o`` by the step of the active branch, but never further than the largest

@@ -83,7 +83,8 @@ def test_unsupported_combinations_are_skipped_with_the_reason(tmp_path):
         ("--policy", "ppo", r"unknown policy 'ppo'; known: \['adv-centroid', 'adv-nearest', 'adv-random', "
                             r"'analytic', 'naive', 'orca', 'random'\] or model:PATH"),
         ("--shield", "cbf", r"unknown shield 'cbf'; known: \['none', 'setpoint', 'tank', 'additive'\]"),
-        ("--scenario", "maze", r"unknown scenario 'maze'; known: \['circle', 'crossing', 'formation'"),
+        ("--scenario", "maze",
+         r"unknown scenario 'maze'; known: \['circle', 'crossing', 'custom', 'formation'"),
     ],
 )  # fmt: skip
 def test_unknown_names_give_an_error_naming_the_allowed_ones(option, value, message, tmp_path, capsys):

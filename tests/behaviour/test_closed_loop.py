@@ -100,7 +100,7 @@ def test_certified_swarm_keeps_its_guarantees(n, terrain, setpoint):
 
 
 def test_paper_example_first_500_seconds():
-    """The Table I run: no collision, ||u|| well inside mu, V falls, agents still far (DESIGN.md 2)."""
+    """The Table I run: no collision, ||u|| well inside mu, V falls, agents still far."""
     scenario = paper.section_vi()
     traj = simulate(scenario, 500.0)
     d = traj.diagnostics

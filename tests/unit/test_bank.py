@@ -114,3 +114,13 @@ def test_the_certified_reproduction_is_certified_and_keeps_its_margin():
     assert d.ratio_max.max() <= 1.0
     assert d.max_energy_excess < cert.sharp.margin
     assert np.all(traj.bank >= 0)
+
+
+def test_certify_adds_the_reserve_to_both_forms_and_refuses_a_bad_one():
+    scenario = lone()
+    plain, reserved = certify(scenario), certify(scenario, reserve=0.5)
+    assert reserved.sharp.lhs == pytest.approx(plain.sharp.lhs + 0.5)
+    assert reserved.eq17.lhs == pytest.approx(plain.eq17.lhs + 0.5)
+    assert not certify(scenario, reserve=2.0).collision_free  # 0.0688 + 2 > barrier 1.75
+    with pytest.raises(ValueError, match="reserve must be a finite number >= 0"):
+        certify(scenario, reserve=-1.0)

@@ -49,7 +49,7 @@ def test_sharp_form_uses_actual_V0():
 
 
 def test_alpha_at_equality_is_table_value_over_ten():
-    # DESIGN.md section 2: the alpha that makes (17) an equality is (1.75 - 0.924) / 12 = 0.0688
+    # the alpha that makes (17) an equality is (1.75 - 0.924) / 12 = 0.0688
     assert size_alpha(paper.section_vi(), margin=0.0) == pytest.approx(0.0688, abs=1e-4)
 
 

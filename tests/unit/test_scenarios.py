@@ -50,8 +50,9 @@ def test_defaults_build_with_separated_starts_and_goals(name):
     scenario = build(name)
     assert scenario.name == name
     check_geometry(scenario, DIMENSION.get(name, 2))
-    if name != "paper12":
+    if name not in ("paper12", "custom"):
         assert scenario.params.N == PRESETS[name].defaults["N"]
+    if name != "paper12":
         assert not scenario.v0.any()
 
 
@@ -264,7 +265,10 @@ def test_registry():
             preset.defaults["N"] = 3  # read-only
     assert set(PRESETS["paper12"].defaults) == {"alpha", "packing"}
     for name in CONFIGURABLE:
-        assert {"N", "R", "r", "h", "mass", "mu", "alpha", "vehicle"} <= set(PRESETS[name].defaults)
+        own = {"starts", "goals"} if name == "custom" else {"N"}
+        assert own | {"R", "r", "h", "mass", "mu", "alpha", "vehicle", "setpoint"} <= set(
+            PRESETS[name].defaults
+        )
 
 
 def test_circle_jitter_makes_seeded_episodes_differ_and_keeps_them_apart():

@@ -1,4 +1,4 @@
-"""The tank shield's discrete accounting (DESIGN.md 4(b)) and its certificate.
+"""The tank shield's discrete accounting and its certificate.
 
 The tank is debited with the work of the objective force in the integrator's own step and
 credited with the share ``refill`` of the damping's: for a double integrator the sum of tank and
