@@ -1,12 +1,14 @@
 """The adversarial campaign of the shields: every adversary against every shield on every case.
 
     python bench/adversarial_campaign.py --episodes 28 --out out/campaign
+    python bench/adversarial_campaign.py --shield setpoint --episodes 56 --max-cycles 600  # 1,008
 
 Cases: ``circle`` N = 12 and 24 (seeded jitter of 1 m, so that episodes differ), ``random`` N = 20,
 ``crossing`` N = 12, ``sphere3d`` N = 12, and ``circle`` N = 12 with mu = 1000; adversaries
 ``adv-nearest``, ``adv-centroid``, ``adv-random``; shields ``setpoint``, ``tank`` and ``additive``.
 With 28 episodes per combination that is 1,008 episodes under the two certified shields (and 504
-under ``additive``), each the preset's full length. The claim:
+under ``additive``), each the preset's full length unless ``--max-cycles`` cuts it. ``--shield``
+(repeatable) runs only the shields named. The claim:
 in every certified episode under ``setpoint`` and ``tank`` no pair comes closer than r and
 ``||u_i|| <= mu_i`` at every kernel step (``min_distance`` and ``max_control_ratio`` are extremes
 over the kernel steps). Prints the table of :mod:`lagav_env.baselines.evaluate` per case and a
@@ -46,11 +48,19 @@ def violations(episodes: list[dict], r: float) -> list[dict]:
     ]
 
 
+def max_w(rows: list[dict], shield: str) -> str:
+    """The largest ``W(t) - W(0)`` over the rows of ``shield`` ("-" if none ran)."""
+    values = [row["max_w_increase"] for row in rows if row["shield"] == shield and row["episodes"]]
+    return f"{max(values):.3g}" if values else "-"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--episodes", type=int, default=28, help="episodes per (case, shield, adversary)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--shield", action="append", choices=SHIELDS, help="shields to run (default: all)")
+    parser.add_argument("--max-cycles", type=int, default=None, help="episode length (default: the preset's)")
     parser.add_argument("--out", default="out/campaign")
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -58,8 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     report, all_rows, guaranteed, uncertified, bad = [], [], 0, 0, []
     for label, (scenario, overrides) in CASES.items():
         rows, episodes = evaluate(
-            ADVERSARIES, SHIELDS, [scenario], args.episodes, args.seed, overrides, workers=args.workers
-        )
+            ADVERSARIES, args.shield or SHIELDS, [scenario], args.episodes, args.seed, overrides,
+            max_cycles=args.max_cycles, workers=args.workers,
+        )  # fmt: skip
         r = rows[0]["r"]
         shielded = [e for e in episodes if e["shield"] in GUARANTEED]
         guaranteed += sum(bool(e["certified"]) for e in shielded)
@@ -71,8 +82,9 @@ def main(argv: list[str] | None = None) -> int:
         report.append(f"## {label}\n\n{markdown_table(rows)}")
         print(report[-1], flush=True)
     verdict = (
-        f"{guaranteed} certified episodes under setpoint/tank ({uncertified} uncertified, not counted): "
-        f"{len(bad)} with a pair closer than r or ||u|| > mu"
+        f"{guaranteed} certified episodes under {'/'.join(sorted(GUARANTEED & set(args.shield or SHIELDS)))} "
+        f"({uncertified} uncertified, not counted): {len(bad)} with a pair closer than r or ||u|| > mu; "
+        f"largest W(t) - W(0) under set-point {max_w(all_rows, 'setpoint')}, tank {max_w(all_rows, 'tank')}"
     )
     print(verdict)
     (out / "campaign.md").write_text("# Adversarial campaign\n\n" + "\n\n".join(report) + f"\n\n{verdict}\n")
