@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import string
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -246,7 +247,7 @@ def plot_fig3(
     if n > 2:
         suptitle += f"\nx-y projection of an n = {n} run"
     if note:
-        suptitle += f"\n{note}"
+        suptitle += "\n" + "\n".join(textwrap.wrap(note, 100))
     fig.suptitle(suptitle, fontsize=10)
     return _save(fig, path)
 
