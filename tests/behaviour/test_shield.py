@@ -60,11 +60,13 @@ def test_certified_shields_hold_against_adversaries(mode, case):
         assert collisions == 0
 
 
+@pytest.mark.parametrize("mode", ["tank", "setpoint"])
 @pytest.mark.parametrize("case", ["circle12", "random", "circle12-strong"])
-def test_tank_margin_covers_the_discrete_increase_of_W(case):
-    """At the default step the largest W(t) - W(0) stays inside the default margin of the barrier."""
+def test_margin_covers_the_discrete_increase_of_W(case, mode):
+    """At the default step the largest W(t) - W(0) stays inside the default margin of the barrier:
+    the tank's, and W = V + banks of the banked set-point rule (the pair terms' O(dt) error)."""
     name, overrides = CASES[case]
-    env = lagav_env.shield(lagav_env.parallel_env(name, max_cycles=150, **overrides), "tank")
+    env = lagav_env.shield(lagav_env.parallel_env(name, max_cycles=150, **overrides), mode)
     params = env.scenario.params
     budget = DEFAULT_MARGIN * ((params.R + params.h) / 2 - params.r)
     worst = max(run_episode(env, adversary, seed)[3] for seed, adversary in enumerate(ADVERSARIES))
@@ -77,17 +79,6 @@ def test_setpoint_shield_with_eq6_never_raises_V():
     )
     for seed, adversary in enumerate(ADVERSARIES):
         assert run_episode(env, adversary, seed)[3] <= 1e-9
-
-
-@pytest.mark.parametrize("case", ["circle12", "random", "circle12-strong"])
-def test_banked_setpoint_margin_covers_the_discrete_increase_of_W(case):
-    """Under the banked rule W = V + banks rises only by the pair terms' O(dt) error, inside the margin."""
-    name, overrides = CASES[case]
-    env = lagav_env.shield(lagav_env.parallel_env(name, max_cycles=150, **overrides), "setpoint")
-    params = env.scenario.params
-    budget = DEFAULT_MARGIN * ((params.R + params.h) / 2 - params.r)
-    worst = max(run_episode(env, adversary, seed)[3] for seed, adversary in enumerate(ADVERSARIES))
-    assert 0.0 <= worst < budget, (worst, budget)
 
 
 def test_additive_filter_lets_a_collision_through():
