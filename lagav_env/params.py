@@ -11,7 +11,7 @@ import math
 from collections import namedtuple
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -22,7 +22,7 @@ Packing = Literal["valid", "paper"]
 #: How the set-point moves: ``"banked"`` (the package's default, see :mod:`lagav_env.sim`) or
 #: ``"paper"``, eq. (6) as printed (budgeted).
 SetpointRule = Literal["banked", "paper"]
-SETPOINT_RULES = ("banked", "paper")
+SETPOINT_RULES = get_args(SetpointRule)
 
 #: The per-agent arrays the closed-loop kernel reads (one row or entry per agent).
 KernelAgents = namedtuple(
@@ -74,13 +74,16 @@ class AgentParams:
         Banked set-point rule only: how far ahead of the agent, toward its goal, its set-point
         is led, in units of ``alpha / beta`` (the length over which ``V^o`` rises to half of
         ``alpha``), > 0. The objective force at that distance is
-        ``mubar beta / (1 + (pi lead / 2)^2)`` whatever ``alpha``. Default 4 (see README, "The
+        ``mubar beta / (1 + (pi lead / 2)^2)`` whatever ``alpha``. Default 3 (see README, "The
         banked set-point progression", for the study behind it).
+    crowd_lead : float
+        Banked set-point rule only: the lead (same units, > 0) once the sensed avoidance force
+        reaches ``mubar beta``; the lead grows linearly from ``lead`` to it. Default 6.
     turn : float
         Banked set-point rule only: the angle (degrees, in [0, 90]) by which the lead turns right
         while the sensed neighbours' avoidance force squarely opposes the way to the goal
         (scaled down as that force turns aside; :func:`lagav_env.control.setpoint.lead_target`).
-        0 leads straight at the goal.
+        0 leads straight at the goal. Default 90.
     """
 
     vehicle: Vehicle
