@@ -143,12 +143,13 @@ class AnalyticPolicy(Baseline):
                 deadlock_rotate(q_rel, self.qo_offset, i, ag.kappa_o[i], self.dt, scratch)
             elif self.banked:
                 lead_target(
-                    q_rel, zero, i, push[i], ag.lead[i], ag.crowd_lead[i], ag.turn[i],
+                    q_rel, zero, i, push[i], ag.lead[i], ag.crowd_lead[i], ag.turn[i], ag.keep_right[i],
                     ag.mubar[i] * ag.beta[i], target, scratch[0],
                 )  # fmt: skip
-                self.bank[i], _ = bank_step(
-                    q_rel, self.qo_offset, i, target, self.bank[i], ag.kappa_o[i], ag.alpha[i], ag.beta[i],
-                    self.dt,
+                vo = objective_value(np.linalg.norm(q_rel[i] - self.qo_offset[i]), ag.alpha[i], ag.beta[i])
+                self.bank[i], _, _ = bank_step(
+                    q_rel, self.qo_offset, i, target, self.bank[i], vo, ag.kappa_o[i], ag.alpha[i],
+                    ag.beta[i], self.dt,
                 )  # fmt: skip
             else:
                 budget = dissipation_budget(

@@ -27,7 +27,7 @@ SETPOINT_RULES = get_args(SetpointRule)
 #: The per-agent arrays the closed-loop kernel reads (one row or entry per agent).
 KernelAgents = namedtuple(
     "KernelAgents",
-    "kind vp mu mubar kappa alpha beta eps_setpoint kappa_o delta upsilon lead turn crowd_lead",
+    "kind vp mu mubar kappa alpha beta eps_setpoint kappa_o delta upsilon lead turn crowd_lead keep_right",
 )
 
 
@@ -74,16 +74,21 @@ class AgentParams:
         Banked set-point rule only: how far ahead of the agent, toward its goal, its set-point
         is led, in units of ``alpha / beta`` (the length over which ``V^o`` rises to half of
         ``alpha``), > 0. The objective force at that distance is
-        ``mubar beta / (1 + (pi lead / 2)^2)`` whatever ``alpha``. Default 3 (see README, "The
+        ``mubar beta / (1 + (pi lead / 2)^2)`` whatever ``alpha``. Default 1.5 (see README, "The
         banked set-point progression", for the study behind it).
     crowd_lead : float
         Banked set-point rule only: the lead (same units, > 0) once the sensed avoidance force
         reaches ``mubar beta``; the lead grows linearly from ``lead`` to it. Default 6.
     turn : float
-        Banked set-point rule only: the angle (degrees, in [0, 90]) by which the lead turns right
+        Banked set-point rule only: the angle (degrees, in [0, 90]) by which the lead turns aside
         while the sensed neighbours' avoidance force squarely opposes the way to the goal
         (scaled down as that force turns aside; :func:`lagav_env.control.setpoint.lead_target`).
         0 leads straight at the goal. Default 90.
+    keep_right : float
+        Banked set-point rule only, in [0, 1]: the lead turns left (passing the neighbours on the
+        agent's left) when the leftward share of their force, ``u^a . w / (||u^a|| ||w||)`` with
+        ``w`` the way to the goal turned left, exceeds it, and right otherwise (the right-hand
+        rule for head-on meetings). 1 always turns right. Default 0.3.
     """
 
     vehicle: Vehicle
@@ -97,9 +102,10 @@ class AgentParams:
     eps_setpoint: float = 0.5
     delta: float = 0.2
     upsilon: float = 0.5
-    lead: float = 3.0
+    lead: float = 1.5
     crowd_lead: float = 6.0
     turn: float = 90.0
+    keep_right: float = 0.3
 
     def __post_init__(self) -> None:
         if not isinstance(self.vehicle, Vehicle):
@@ -122,6 +128,9 @@ class AgentParams:
         object.__setattr__(self, "turn", _finite("turn", self.turn))
         if not 0 <= self.turn <= 90:
             raise ValueError(f"turn must lie in [0, 90] degrees, got {self.turn!r}")
+        object.__setattr__(self, "keep_right", _finite("keep_right", self.keep_right))
+        if not 0 <= self.keep_right <= 1:
+            raise ValueError(f"keep_right must lie in [0, 1], got {self.keep_right!r}")
         if self.a < 0:
             raise ValueError(f"a must be >= 0 (eq. 7), got {self.a!r}")
         if not 0 < self.eps_setpoint < 1:
@@ -288,6 +297,7 @@ class SwarmParams:
             lead=self.column("lead") * self.column("alpha") / self.column("beta"),
             turn=np.radians(self.column("turn")),
             crowd_lead=self.column("crowd_lead") * self.column("alpha") / self.column("beta"),
+            keep_right=self.column("keep_right"),
         )
         for arr in k:
             arr.setflags(write=False)

@@ -58,11 +58,13 @@ key                 default               meaning
 ``deadlock_escape`` True                  apply eq. (22)
 ``vehicle``         "double_integrator"   or "terrain": ``TerrainVehicle(mass, 0.2, 0.5, n)``
 ``setpoint``        "banked"              set-point rule: "banked" or "paper" (eq. (6) as printed)
-``lead``            3.0                   banked rule: lead ahead of the agent, in alpha / beta
+``lead``            1.5                   banked rule: lead ahead of the agent, in alpha / beta
 ``crowd_lead``      6.0                   banked rule: lead when the sensed avoidance force
                                           reaches mubar beta, in alpha / beta
-``turn``            90.0                  banked rule: turn to the right (degrees) while
+``turn``            90.0                  banked rule: turn aside (degrees) while
                                           neighbours oppose the way to the goal
+``keep_right``      0.3                   banked rule: turn left only when the neighbours'
+                                          force has a leftward share above it, else right
 =================== ===================== ====================================================
 
 With ``alpha=None`` the common ``alpha`` is sized by
@@ -72,10 +74,10 @@ collision-free (Prop. 4.3): every preset except ``paper12`` starts at rest with 
 ``R`` apart. (Overriding ``packing="paper"`` or a large ``alpha`` voids that proof; ``certify``
 says which premise fails.)
 
-The set-point rule is the banked progression (``setpoint="banked"``, with ``lead``, ``crowd_lead``
-and ``turn`` of :class:`~lagav_env.params.AgentParams`); ``setpoint="paper"`` is eq. (6) as printed,
-under which, with a certified ``alpha``, agents come to rest on their set-points far from their
-goals (README, "The banked set-point progression"). The actuation (``mu = 500`` N for 1 kg,
+The set-point rule is the banked progression (``setpoint="banked"``, with ``lead``,
+``crowd_lead``, ``turn`` and ``keep_right`` of :class:`~lagav_env.params.AgentParams`);
+``setpoint="paper"`` is eq. (6) as printed, under which, with a certified ``alpha``, agents come
+to rest on their set-points far from their goals (README, "The banked set-point progression"). The actuation (``mu = 500`` N for 1 kg,
 ``kappa = 2``) and the episodes (200 s) are chosen so that the certified law does the task within
 the episode where it can: measured by ``python bench/banked_presets.py``, the README's table.
 
@@ -137,9 +139,10 @@ COMMON_DEFAULTS: Mapping[str, Any] = MappingProxyType(
         "deadlock_escape": True,
         "vehicle": "double_integrator",
         "setpoint": "banked",
-        "lead": 3.0,
+        "lead": 1.5,
         "crowd_lead": 6.0,
         "turn": 90.0,
+        "keep_right": 0.3,
     }
 )
 
@@ -269,6 +272,7 @@ def _common(values: Mapping[str, Any]) -> dict[str, Any]:
         "lead",
         "crowd_lead",
         "turn",
+        "keep_right",
     ):
         out[key] = _real(key, values[key])
     if values["alpha"] is not None:
@@ -311,6 +315,7 @@ def _assemble(
             lead=values["lead"],
             crowd_lead=values["crowd_lead"],
             turn=values["turn"],
+            keep_right=values["keep_right"],
         )
         for i in range(N)
     )

@@ -189,13 +189,12 @@ def tank_energy(q, v, store, ag, cfg):
 
 
 @njit(cache=True)
-def _local_energy(q, v, qo, i, ag):
-    """Agent i's own part of ``V`` (eq. 18): ``V^o_i + q_i'^T M_i q_i' / (2 mubar_i)``."""
+def _own_objective(q, qo, i, ag):
+    """Agent i's ``V^o_i`` (eq. 5) at its position and set-point."""
     d = 0.0
     for k in range(q.shape[1]):
         d += (q[i, k] - qo[i, k]) ** 2
-    own = objective_value(math.sqrt(d), ag.alpha[i], ag.beta[i])
-    return own + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
+    return objective_value(math.sqrt(d), ag.alpha[i], ag.beta[i])
 
 
 @njit(cache=True)
@@ -267,6 +266,10 @@ def advance(
     law = mode == MODE_LAW
     banked = law and cfg.banked
     shielded_force = mode == MODE_TANK or mode == MODE_ADDITIVE
+    own = np.empty(N)  # banked: agent i's own part of V (eq. 18), V^o_i + q_i'^T M_i q_i' / (2 mubar_i)
+    if banked:
+        for i in range(N):
+            own[i] = _own_objective(q, qo, i, ag) + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
     t = t0
     for step in range(n_steps):
         if law:
@@ -286,7 +289,6 @@ def advance(
             escape = False
             s = 1.0
             delta = 0.0
-            own_before = _local_energy(q, v, qo, i, ag) if banked else 0.0
             if law:
                 uo_sq = 0.0
                 ua_sq = 0.0
@@ -367,17 +369,21 @@ def advance(
             if not law:
                 continue
             level = 0.0
+            vo = 0.0
+            kinetic = 0.0
             if banked:  # credit what agent i dissipated: its own energy's fall plus its avoidance work
                 work = 0.0
                 for k in range(n):
                     work += ua[i, k] * 0.5 * (v_old[k] + v[i, k])
-                credit = (
-                    own_before - _local_energy(q, v, qo, i, ag) + dt * work / (ag.mubar[i] * max(ratio, 1.0))
-                )
+                vo = _own_objective(q, qo, i, ag)  # at the old set-point
+                kinetic = kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
+                credit = own[i] - vo - kinetic + dt * work / (ag.mubar[i] * max(ratio, 1.0))
                 level = max(store[i] + (cfg.refill * credit if credit > 0.0 else credit), 0.0)
             if escape:
                 if deadlock_rotate(q, qo, i, ag.kappa_o[i], dt, scratch) > 0.0:
                     counts[i, 1] += 1
+                if banked:  # the rotation keeps ||q_i - q^o_i|| up to rounding: evaluate it anyway
+                    vo = _own_objective(q, qo, i, ag)
             else:
                 for k in range(n):
                     g[k] = goal[i, k] + tau * goal_vel[i, k]
@@ -385,14 +391,19 @@ def advance(
                     for k in range(n):
                         ui[k] = ua[i, k]
                     scale = ag.mubar[i] * ag.beta[i]  # the objective's largest force
-                    lead_target(q, g, i, ui, ag.lead[i], ag.crowd_lead[i], ag.turn[i], scale, uL, uoi)
+                    lead_target(
+                        q, g, i, ui, ag.lead[i], ag.crowd_lead[i], ag.turn[i], ag.keep_right[i], scale,
+                        uL, uoi,
+                    )  # fmt: skip
                     for k in range(n):
                         g[k] = uL[k]
                 gap = 0.0
                 for k in range(n):
                     gap += (g[k] - qo[i, k]) ** 2
                 if banked:
-                    level, moved = bank_step(q, qo, i, g, level, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt)
+                    level, moved, vo = bank_step(
+                        q, qo, i, g, level, vo, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt
+                    )  # fmt: skip
                 else:
                     budget = dissipation_budget(speed_sq, ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], dt)
                     moved = setpoint_step(q, qo, i, g, budget, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt)
@@ -402,6 +413,7 @@ def advance(
                     window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], held)
             if banked:
                 store[i] = min(level, store_cap[i])
+                own[i] = vo + kinetic
         t = t0 + (step + 1) * dt
     # the state the call ends in: its distances, and its energy for the excess (V_LAST is left to
     # the next call's first step, which evaluates the same state)

@@ -107,29 +107,26 @@ def setpoint_step(q, qo, i, goal, budget, kappa_o, alpha, beta, dt):
 
 
 @njit(cache=True)
-def bank_step(q, qo, i, target, level, kappa_o, alpha, beta, dt):
+def bank_step(q, qo, i, target, level, vo, kappa_o, alpha, beta, dt):
     """Banked progression: move ``qo[i]`` (in place) toward ``target`` as far as the bank pays.
 
     The move is :func:`setpoint_step` with the bank's ``level`` as its budget (so it keeps eq. (6)'s
     gain ``kappa^o`` and never raises ``V^o`` by more than ``level``); the bank then pays the exact
-    change of ``V^o_i`` that the move caused, and is credited when the move lowers it. Returns
-    ``(new level, distance moved)``; the level is never below 0 for ``level >= 0``. With a bank of
+    change of ``V^o_i`` that the move caused, and is credited when the move lowers it. ``vo`` is
+    ``V^o_i`` before the move (at ``q[i]`` and the old ``qo[i]``). Returns ``(new level, distance
+    moved, V^o_i after the move)``; the level is never below 0 for ``level >= 0``. With a bank of
     zero capacity whose only credit is eq. (6)'s budget this is the discrete eq. (6) itself.
     """
-    n = q.shape[1]
-    before = 0.0
-    for k in range(n):
-        before += (q[i, k] - qo[i, k]) ** 2
     moved = setpoint_step(q, qo, i, target, level, kappa_o, alpha, beta, dt)
     after = 0.0
-    for k in range(n):
+    for k in range(q.shape[1]):
         after += (q[i, k] - qo[i, k]) ** 2
-    rise = objective_value(math.sqrt(after), alpha, beta) - objective_value(math.sqrt(before), alpha, beta)
-    return max(level - rise, 0.0), moved
+    vo_after = objective_value(math.sqrt(after), alpha, beta)
+    return max(level - (vo_after - vo), 0.0), moved, vo_after
 
 
 @njit(cache=True)
-def lead_target(q, goal, i, push, lead, crowd_lead, turn, force_scale, out, side):
+def lead_target(q, goal, i, push, lead, crowd_lead, turn, keep_right, force_scale, out, side):
     """The banked progression's target for agent ``i``, filled into ``out`` (n,).
 
     ``push`` (n,) is the avoidance force ``u^a_i`` of eq. (9), all that the agent senses of its
@@ -137,11 +134,13 @@ def lead_target(q, goal, i, push, lead, crowd_lead, turn, force_scale, out, side
     once ``||u^a_i||`` reaches ``force_scale`` (``mubar_i beta_i``, the objective's largest force),
     linearly in between. The target is the goal itself when it is within the lead of ``q_i``;
     otherwise the point a lead ahead of ``q_i`` along ``e``, the unit direction to the goal turned
-    by the angle ``turn * b`` (radians) toward ``-w(e)``, where ``w`` is eq. (22)'s direction (``e``
-    turned by +90 degrees in 2-D, so the lead turns right) and
-    ``b = max(0, -push . e) / ||push||`` in [0, 1] says how squarely the neighbours' force opposes
-    the way to the goal. Every agent turns to its own right, so two that meet head-on pass on the
-    same side and a crowd circulates instead of jamming. ``side`` (n,) is scratch.
+    by the angle ``turn * b`` (radians), where ``b = max(0, -push . e) / ||push||`` in [0, 1] says
+    how squarely the neighbours' force opposes the way to the goal. The turn is toward ``+w(e)``
+    if ``push . w / (||push|| ||w||) > keep_right``, and toward ``-w(e)`` otherwise, where ``w`` is
+    eq. (22)'s direction (``e`` turned by +90 degrees in 2-D): an agent passes its neighbours on
+    the side their force pushes it to, and on its right when they meet it (nearly) head-on, so two
+    that meet head-on pass on the same side and a crowd circulates instead of jamming.
+    ``keep_right = 1`` always turns right. ``side`` (n,) is scratch.
     """
     push_norm = 0.0
     for k in range(push.shape[0]):
@@ -163,11 +162,18 @@ def lead_target(q, goal, i, push, lead, crowd_lead, turn, force_scale, out, side
         out[k] /= gap
         against -= push[k] * out[k]
     angle = turn * against / push_norm if against > 0.0 else 0.0
-    w_norm = deadlock_direction(out, side) if angle > 0.0 else 0.0
     cos_a = math.cos(angle)
-    sin_a = math.sin(angle) / w_norm if w_norm > 0.0 else 0.0
+    sin_a = 0.0  # times w / ||w||: > 0 turns left, < 0 right
+    if angle > 0.0:
+        w_norm = deadlock_direction(out, side)  # > 0, e being a unit vector
+        left = 0.0
+        for k in range(n):
+            left += push[k] * side[k]
+        sin_a = math.sin(angle) / w_norm
+        if left <= keep_right * push_norm * w_norm:  # not pushed clearly to its left: keep right
+            sin_a = -sin_a
     for k in range(n):
-        out[k] = q[i, k] + lead * (cos_a * out[k] - sin_a * side[k])
+        out[k] = q[i, k] + lead * (cos_a * out[k] + sin_a * side[k])
 
 
 @njit(cache=True)

@@ -40,29 +40,44 @@ def test_analytic_policy_on_paper12_reproduces_the_core_simulator():
     np.testing.assert_allclose(q_env, traj.q, atol=1e-6)
 
 
-def test_policy_step_equals_kernel_step():
+@pytest.mark.parametrize(
+    ("rule", "escape"),
+    [({}, False), ({"lead": 3.0, "keep_right": 1.0}, True)],  # the second rule jams into eq. (22)
+)
+def test_policy_step_equals_kernel_step(rule, escape):
     """From every state of a crowded episode, one environment step under the policy equals one
-    kernel step of the law from the same state and set-points (to float32 observation rounding)."""
+    kernel step of the law from the same state and set-points (to float32 observation rounding).
+
+    That rounding, ``rho ~ 2^-23 |q|``, turns ``u^o`` by up to ``rho / d`` radians when the agent is
+    a distance ``d`` from its set-point (the cone of V^o, where the banked rule's agents ride at
+    speed): a force error up to ``mubar beta rho / d`` and, after one step, ``dt^2 / m`` times that.
+    """
     dt = 0.01
-    env = lagav_env.parallel_env("random", N=12, side=30.0, dt=dt, substeps=1, max_cycles=1500)
+    env = lagav_env.parallel_env("random", N=12, side=30.0, dt=dt, substeps=1, max_cycles=1500, **rule)
     obs, _ = env.reset(seed=5)
     policy = AnalyticPolicy(env)
     policy.reset(obs)
     params = env.scenario.params
+    mass = np.array([a.vehicle.mass for a in params.agents])
     cfg = kernel_config(params, "explicit")
     goals = env.scenario.goals
     interacting = escapes = 0
     while env.agents:
         actions = policy(obs)
         before = SwarmState(env._state.q.copy(), env._state.v.copy(), goals + policy.qo_offset, env._state.t)
+        rounding = 2.0**-23 * np.abs(before.q).max()
+        cone = params.mubar * params.column("beta") * rounding / np.linalg.norm(before.q - before.qo, axis=1)
         diagnostics = Diagnostics(params.N)
         run_steps(params, before, dt, 1, diagnostics, cfg, goals)
         obs, _, _, _, infos = env.step(actions)
-        np.testing.assert_allclose(env._state.q, before.q, rtol=0, atol=1e-7)
-        np.testing.assert_allclose(env._state.v, before.v, rtol=0, atol=1e-5)
+        error = np.abs(env._state.q - before.q).max(axis=1)
+        assert np.all(error <= 1e-7 + dt**2 / mass * cone), (error, cone)
+        error = np.abs(env._state.v - before.v).max(axis=1)
+        assert np.all(error <= 1e-5 + dt / mass * cone), (error, cone)
         interacting += any(i["neighbors_in_range"] for i in infos.values())
         escapes += diagnostics.deadlock_steps.sum()
-    assert interacting > 100 and escapes > 0  # avoidance and eq. (22) were exercised
+    assert interacting > 100  # avoidance was exercised
+    assert escapes > 0 or not escape  # and eq. (22) where the rule jams
 
 
 def test_local_law_matches_control_law_when_every_neighbour_is_sensed():

@@ -8,7 +8,13 @@ import pytest
 from lagav_env import AgentParams, DoubleIntegrator, Scenario, SwarmParams, paper
 from lagav_env.control.design import certify, start_energy
 from lagav_env.control.objective import objective_value
-from lagav_env.control.setpoint import bank_step, dissipation_budget, lead_target, setpoint_step
+from lagav_env.control.setpoint import (
+    bank_step,
+    deadlock_direction,
+    dissipation_budget,
+    lead_target,
+    setpoint_step,
+)
 from lagav_env.rollout import simulate
 
 FIXTURE = "tests/fixtures/paper12_eq6_300s.npz"
@@ -41,7 +47,8 @@ def test_a_zero_capacity_bank_credited_with_eq6s_budget_is_eq6(seed):
     budget = dissipation_budget(rng.uniform(0, 4), 40.0, 10.0, 0.5, 0.01)
     qo_paper, qo_bank = qo.copy(), qo.copy()
     moved = setpoint_step(q, qo_paper, 1, goal, budget, 8.0, 0.3, 1.0, 0.01)
-    _, moved_bank = bank_step(q, qo_bank, 1, goal, budget, 8.0, 0.3, 1.0, 0.01)  # the cap 0 then empties it
+    vo = objective_value(np.linalg.norm(q[1] - qo[1]), 0.3, 1.0)
+    _, moved_bank, _ = bank_step(q, qo_bank, 1, goal, budget, vo, 8.0, 0.3, 1.0, 0.01)  # the cap 0 empties it
     np.testing.assert_array_equal(qo_bank, qo_paper)
     assert moved_bank == moved
 
@@ -55,8 +62,9 @@ def test_bank_step_pays_the_exact_rise_and_never_overdraws(seed):
     level0 = rng.uniform(0, 0.05)
     alpha, beta = 0.2, 1.0
     before = objective_value(np.linalg.norm(q[0] - qo[0]), alpha, beta)
-    level, _ = bank_step(q, qo, 0, target, level0, 8.0, alpha, beta, 0.01)
+    level, _, vo_after = bank_step(q, qo, 0, target, level0, before, 8.0, alpha, beta, 0.01)
     after = objective_value(np.linalg.norm(q[0] - qo[0]), alpha, beta)
+    assert vo_after == after
     assert level >= 0.0
     assert level + after == pytest.approx(level0 + before, abs=1e-14)
 
@@ -65,14 +73,39 @@ def test_lead_target_turns_right_when_pushed_back_and_not_otherwise():
     q = np.zeros((1, 2))
     goal = np.array([10.0, 0.0])
     out, side = np.empty(2), np.empty(2)
-    lead_target(q, goal, 0, np.zeros(2), 1.0, 2.0, np.pi / 2, 5.0, out, side)
+    lead_target(q, goal, 0, np.zeros(2), 1.0, 2.0, np.pi / 2, 0.3, 5.0, out, side)
     np.testing.assert_allclose(out, [1.0, 0.0])  # no neighbour: straight, at the free lead
-    lead_target(q, goal, 0, np.array([-5.0, 0.0]), 1.0, 2.0, np.pi / 2, 5.0, out, side)
+    lead_target(q, goal, 0, np.array([-5.0, 0.0]), 1.0, 2.0, np.pi / 2, 0.3, 5.0, out, side)
     np.testing.assert_allclose(out, [0.0, -2.0], atol=1e-12)  # squarely opposed: right, crowd lead
-    lead_target(q, goal, 0, np.array([0.0, 5.0]), 1.0, 2.0, np.pi / 2, 5.0, out, side)
+    lead_target(q, goal, 0, np.array([0.0, 5.0]), 1.0, 2.0, np.pi / 2, 0.3, 5.0, out, side)
     np.testing.assert_allclose(out, [2.0, 0.0])  # pushed from the side: no turn
-    lead_target(q, np.array([0.5, 0.0]), 0, np.zeros(2), 1.0, 2.0, np.pi / 2, 5.0, out, side)
+    lead_target(q, np.array([0.5, 0.0]), 0, np.zeros(2), 1.0, 2.0, np.pi / 2, 0.3, 5.0, out, side)
     np.testing.assert_allclose(out, [0.5, 0.0])  # the goal within the lead is the target
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_lead_target_passes_on_the_side_the_neighbours_push_to(n):
+    """Pushed back and clearly to the left (leftward share 0.6 > keep_right): the lead turns left;
+    with keep_right = 1, or a push whose leftward share is below keep_right, it keeps right."""
+    q = np.zeros((1, n))
+    goal = np.zeros(n)
+    goal[0] = 10.0
+    w = np.empty(n)
+    e = np.zeros(n)
+    e[0] = 1.0
+    w_norm = deadlock_direction(e, w)
+    w /= w_norm  # the left of the way to the goal (+90 degrees in 2-D)
+    out, side = np.empty(n), np.empty(n)
+    push = 5.0 * (-0.8 * e + 0.6 * w)
+    angle = np.pi / 2 * 0.8  # turn x how squarely the push opposes the way
+    lead_target(q, goal, 0, push, 1.0, 2.0, np.pi / 2, 0.3, 5.0, out, side)
+    np.testing.assert_allclose(out, 2.0 * (np.cos(angle) * e + np.sin(angle) * w), atol=1e-12)
+    lead_target(q, goal, 0, push, 1.0, 2.0, np.pi / 2, 1.0, 5.0, out, side)
+    np.testing.assert_allclose(out, 2.0 * (np.cos(angle) * e - np.sin(angle) * w), atol=1e-12)
+    push = 5.0 * (-0.98 * e + np.sqrt(1 - 0.98**2) * w)  # nearly head-on: leftward share 0.2 < 0.3
+    angle = np.pi / 2 * 0.98
+    lead_target(q, goal, 0, push, 1.0, 2.0, np.pi / 2, 0.3, 5.0, out, side)
+    np.testing.assert_allclose(out, 2.0 * (np.cos(angle) * e - np.sin(angle) * w), atol=1e-12)
 
 
 def test_a_lone_agent_arrives_and_W_stays_constant():

@@ -51,6 +51,10 @@ def test_swarm_rejects(kw, message):
         ({"a": -0.1}, r"a must be >= 0"),
         ({"eps_setpoint": 1.0}, r"eps_setpoint must lie in \(0, 1\)"),
         ({"delta": 0.0}, "delta must be positive"),
+        ({"lead": 0.0}, "lead must be positive"),
+        ({"turn": 120.0}, r"turn must lie in \[0, 90\] degrees"),
+        ({"keep_right": 1.5}, r"keep_right must lie in \[0, 1\]"),
+        ({"keep_right": math.nan}, "keep_right must be finite"),
     ],
 )
 def test_agent_rejects(kw, message):
