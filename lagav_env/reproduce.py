@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -170,6 +172,17 @@ def _arrivals(times: list[float | None]) -> str:
     return " ".join("-" if a is None else f"{a:.0f}" for a in times)
 
 
+def _compared_with(variant: str, duration: float, dt: float, record_every: float, method: str) -> dict:
+    """The ``compared_with`` entry of a summary: the arrival times and distances of ``variant``."""
+    other = simulate(VARIANTS[variant].scenario(), duration, dt=dt, record_every=record_every, method=method)
+    return {
+        "variant": variant,
+        "arrival_time": arrival_times(other),
+        "min_pair_distance": other.diagnostics.min_pair_distance,
+        "distance_to_goal_at_400": other.distance_to_goal(400.0).tolist(),
+    }
+
+
 def reproduce(
     out: Path,
     scenario: Scenario | None = None,
@@ -184,33 +197,31 @@ def reproduce(
     """Run ``scenario`` (default: the paper variant of Section VI), write ``summary.json``,
     ``trajectories.npz`` and the figures to ``out``.
 
-    ``compare``: the name of one of :data:`VARIANTS`, run too (without files) so that the summary
-    (``compared_with``) and the figure set its arrival times beside this run's.
+    ``compare``: the name of one of :data:`VARIANTS`, run too (in a second process, at the same time,
+    without files) so that the summary (``compared_with``) and the figure set its arrival times
+    beside this run's.
     """
     scenario = VARIANTS["paper"].scenario() if scenario is None else scenario
     out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    traj = simulate(scenario, duration, dt=dt, record_every=record_every, progress=progress, method=method)
-    wall = time.perf_counter() - start
-    summary = summarize(scenario, traj, wall)
-    note = None
-    if compare is not None:
-        other = simulate(VARIANTS[compare].scenario(), duration, dt=dt, record_every=record_every,
-                         progress=progress, method=method)  # fmt: skip
-        d = other.diagnostics
-        summary["compared_with"] = {
-            "variant": compare,
-            "arrival_time": arrival_times(other),
-            "min_pair_distance": d.min_pair_distance,
-            "distance_to_goal_at_400": other.distance_to_goal(400.0).tolist(),
-        }
-        home = sum(a is not None and a <= 400.0 for a in summary["arrival_time"])
-        home_other = sum(a is not None and a <= 400.0 for a in summary["compared_with"]["arrival_time"])
-        note = (
-            f"within {ARRIVAL_TOLERANCE} m of their goals by 400 s: {home}/{scenario.params.N} here, "
-            f"{home_other} in the {compare} variant; the paper says {NARRATIVE}"
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:  # starts a worker on submit only
+        if compare is not None:  # on a second core while this run goes
+            other = pool.submit(_compared_with, compare, duration, dt, record_every, method)
+        start = time.perf_counter()
+        traj = simulate(
+            scenario, duration, dt=dt, record_every=record_every, progress=progress, method=method
         )
-        summary["comparison"] = note
+        wall = time.perf_counter() - start
+        summary = summarize(scenario, traj, wall)
+        note = None
+        if compare is not None:
+            summary["compared_with"] = other.result()
+            home = sum(a is not None and a <= 400.0 for a in summary["arrival_time"])
+            home_other = sum(a is not None and a <= 400.0 for a in summary["compared_with"]["arrival_time"])
+            note = (
+                f"within {ARRIVAL_TOLERANCE} m of their goals by 400 s: {home}/{scenario.params.N} here, "
+                f"{home_other} in the {compare} variant; the paper says {NARRATIVE}"
+            )
+            summary["comparison"] = note
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     np.savez_compressed(
         out / "trajectories.npz",
