@@ -4,9 +4,12 @@
     python bench/banked_presets.py --seeds 5 --out out/banked_presets
 
 Each case runs the kernel's law (``lagav_env.rollout.simulate``, the presets' step 0.01 s) for the
-preset's episode (``max_cycles * dt``), seeded episodes ``0 .. seeds - 1`` for the random presets.
+preset's episode (``max_cycles * dt``), seeded episodes ``0 .. seeds - 1`` for the random presets
+and formation.
 Columns: the fraction of agents within 0.5 m of their goals at the episode's end, the time at
-which every agent was home (when it happened), episodes with a pair closer than r, the smallest
+which every agent was home (when it happened), the agents left out at the end, how many of them
+are stuck (moved < 1 m over the last 50 s) and starved (stuck with a bank below 1 % of alpha),
+episodes with a pair closer than r, the smallest
 pair distance, and the largest rise of ``W = V + banks`` over ``W(0)`` against the certificate's
 margin (``barrier - W(0)``). Runs in parallel over the cores; prints a Markdown table and writes
 ``presets.json``.
@@ -37,6 +40,9 @@ CASES = (
     ("sphere3d N = 12", "sphere3d", {}),
 )
 TOLERANCE = 0.5
+#: An agent left out is stuck if it moved less than STUCK_DISTANCE (m) over the last STUCK_WINDOW (s),
+#: and starved if, stuck, its bank holds less than EMPTY of its alpha.
+STUCK_WINDOW, STUCK_DISTANCE, EMPTY = 50.0, 1.0, 0.01
 
 
 def run(job: tuple[str, str, dict, int]) -> dict:
@@ -53,6 +59,10 @@ def run(job: tuple[str, str, dict, int]) -> dict:
     traj = simulate(scenario, duration, record_every=0.5)
     home = np.linalg.norm(traj.q - traj.goals, axis=-1) <= TOLERANCE
     all_home = np.flatnonzero(home.all(axis=1))
+    out = ~home[-1]
+    earlier = np.searchsorted(traj.t, traj.t[-1] - STUCK_WINDOW)
+    stuck = out & (np.linalg.norm(traj.q[-1] - traj.q[earlier], axis=-1) < STUCK_DISTANCE)
+    starved = stuck & (traj.bank[-1] < EMPTY * scenario.params.column("alpha"))
     d = traj.diagnostics
     return {
         "case": label,
@@ -60,6 +70,9 @@ def run(job: tuple[str, str, dict, int]) -> dict:
         "duration": duration,
         "certified": cert.collision_free,
         "home": float(home[-1].mean()),
+        "left_out": int(out.sum()),
+        "stuck": int(stuck.sum()),
+        "starved": int(starved.sum()),
         "all_home_time": float(traj.t[all_home[0]]) if all_home.size else None,
         "collision": d.min_pair_distance <= scenario.params.r,
         "min_pair_distance": d.min_pair_distance,
@@ -71,9 +84,9 @@ def run(job: tuple[str, str, dict, int]) -> dict:
 
 def table(rows: list[dict]) -> str:
     lines = [
-        "| case | episode (s) | certified | agents home | all home at (s) | collision episodes "
-        "| min pair distance (m) | max rise of W / margin |",
-        "|---|---:|---|---:|---|---:|---:|---:|",
+        "| case | episode (s) | certified | agents home | all home at (s) | left out / stuck / starved "
+        "| collision episodes | min pair distance (m) | max rise of W / margin |",
+        "|---|---:|---|---:|---|---:|---:|---:|---:|",
     ]
     for label, *_ in CASES:
         group = [r for r in rows if r["case"] == label]
@@ -82,6 +95,7 @@ def table(rows: list[dict]) -> str:
         lines.append(
             f"| {label} | {group[0]['duration']:.0f} | {all(r['certified'] for r in group)} "
             f"| {100 * np.mean([r['home'] for r in group]):.0f} % | {when} "
+            f"| {' / '.join(str(sum(r[k] for r in group)) for k in ('left_out', 'stuck', 'starved'))} "
             f"| {sum(r['collision'] for r in group)} / {len(group)} "
             f"| {min(r['min_pair_distance'] for r in group):.2f} (r = {group[0]['r']:g}) "
             f"| {max(r['max_w_rise'] for r in group):.1e} / {min(r['margin'] for r in group):.3f} |"

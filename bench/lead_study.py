@@ -1,14 +1,15 @@
-"""Where the set-point goes: the banked rule's lead, crowd lead and turn on four tasks.
+"""Where the set-point goes: the banked rule's lead, crowd lead, turn and keep_right on five tasks.
 
     python bench/lead_study.py                                    # the grid behind the defaults
-    python bench/lead_study.py --lead 2 3 4 --crowd-lead 4 6 --turn 0 60 90 --out out/lead_study
+    python bench/lead_study.py --lead 1.5 3 --crowd-lead 6 --turn 90 --keep-right 0.3 1 --out out/lead_study
 
-Each (lead, crowd_lead, turn) runs the certified law (the kernel, step 0.01 s) on: Section VI
-certified (``lagav reproduce --variant certified``) for 400 s, ``circle`` N = 8 with 1 m jitter
-(seeds 0-4, the training task) and N = 12 for 200 s, and ``random`` N = 20 (seeds 0-2) for 200 s.
-Columns: agents within 0.5 m of their goals at the end (paper12: by 400 s, with the last
-arrival), the smallest pair distance over all runs, and the largest rise of ``W`` over ``W(0)``.
-Runs in parallel over the cores; prints a Markdown table and writes ``study.json``.
+Each (lead, crowd_lead, turn, keep_right) runs the certified law (the kernel, step 0.01 s) on:
+Section VI certified (``lagav reproduce --variant certified``) for 400 s; ``circle`` N = 8 with
+1 m jitter for 60 s, seeds 0-9 (the training task's episodes); ``circle`` N = 12 and N = 24 and
+``random`` N = 20 (seeds 0-4) for 200 s. Columns: agents within 0.5 m of their goals at the end
+(paper12: by 400 s, with the last arrival; circle8: also the episodes with every agent home), the
+smallest pair distance over all runs, and the largest rise of ``W`` over ``W(0)``. Runs in
+parallel over the cores; prints a Markdown table and writes ``study.json``.
 """
 
 from __future__ import annotations
@@ -29,15 +30,17 @@ from lagav_env.scenarios import make_scenario
 #: (label, preset, overrides, seeds, duration); "paper12" is the certified variant.
 TASKS = (
     ("paper12 certified", "paper12", {}, (0,), 400.0),
-    ("circle8 jitter", "circle", {"N": 8, "jitter": 1.0}, tuple(range(5)), 200.0),
+    ("circle8 jitter, 60 s", "circle", {"N": 8, "jitter": 1.0}, tuple(range(10)), 60.0),
     ("circle12", "circle", {"N": 12}, (0,), 200.0),
-    ("random20", "random", {"N": 20}, (0, 1, 2), 200.0),
+    ("circle24", "circle", {"N": 24}, (0,), 200.0),
+    ("random20", "random", {"N": 20}, tuple(range(5)), 200.0),
 )
+RULE = ("lead", "crowd_lead", "turn", "keep_right")
 
 
-def run(job: tuple[float, float, float, str, str, dict, int, float]) -> dict:
-    lead, crowd_lead, turn, label, name, overrides, seed, duration = job
-    rule = {"lead": lead, "crowd_lead": crowd_lead, "turn": turn}
+def run(job: tuple) -> dict:
+    *values, label, name, overrides, seed, duration = job
+    rule = dict(zip(RULE, values, strict=True))
     if name == "paper12":
         base = VARIANTS["certified"].scenario()
         scenario = replace(base, params=base.params.with_agents(**rule))
@@ -58,39 +61,42 @@ def run(job: tuple[float, float, float, str, str, dict, int, float]) -> dict:
     }
 
 
-def table(rows: list[dict], grid: list[tuple[float, float, float]]) -> str:
-    head = (
-        "| lead | crowd lead | turn (deg) | "
-        + " | ".join(t[0] for t in TASKS)
-        + " | min pair (m) | max W rise |"
-    )
-    lines = [head, "|" + "---|" * (5 + len(TASKS))]
-    for lead, crowd_lead, turn in grid:
-        mine = [r for r in rows if (r["lead"], r["crowd_lead"], r["turn"]) == (lead, crowd_lead, turn)]
+def table(rows: list[dict], grid: list[tuple[float, ...]]) -> str:
+    head = "| lead | crowd lead | turn (deg) | keep_right | " + " | ".join(t[0] for t in TASKS)
+    lines = [head + " | min pair (m) | max W rise |", "|" + "---|" * (6 + len(TASKS))]
+    for values in grid:
+        mine = [r for r in rows if tuple(r[k] for k in RULE) == values]
         cells = []
         for label, *_ in TASKS:
             group = [r for r in mine if r["task"] == label]
             cell = f"{sum(r['home'] for r in group)}/{sum(r['N'] for r in group)}"
             if label.startswith("paper12") and group[0]["last_arrival"] is not None:
                 cell += f" (last {group[0]['last_arrival']:.0f} s)"
+            if label.startswith("circle8"):
+                cell += f" ({sum(r['home'] == r['N'] for r in group)}/{len(group)} episodes)"
             cells.append(cell)
         lines.append(
-            f"| {lead:g} | {crowd_lead:g} | {turn:g} | "
+            "| " + " | ".join(f"{v:g}" for v in values) + " | "
             + " | ".join(cells)
             + f" | {min(r['min_pair_distance'] for r in mine):.2f}"
             + f" | {max(r['max_w_rise'] for r in mine):.1e} |"
-        )
+        )  # fmt: skip
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--lead", type=float, nargs="+", default=[2.0, 3.0, 4.0])
-    parser.add_argument("--crowd-lead", type=float, nargs="+", default=[4.0, 6.0])
-    parser.add_argument("--turn", type=float, nargs="+", default=[0.0, 60.0, 90.0])
+    parser.add_argument("--lead", type=float, nargs="+", default=[1.5, 2.0, 3.0])
+    parser.add_argument("--crowd-lead", type=float, nargs="+", default=[6.0])
+    parser.add_argument("--turn", type=float, nargs="+", default=[0.0, 90.0])
+    parser.add_argument("--keep-right", type=float, nargs="+", default=[0.2, 0.3, 1.0])
     parser.add_argument("--out", default="out/lead_study")
     args = parser.parse_args(argv)
-    grid = [g for g in itertools.product(args.lead, args.crowd_lead, args.turn) if g[1] >= g[0]]
+    grid = [
+        g
+        for g in itertools.product(args.lead, args.crowd_lead, args.turn, args.keep_right)
+        if g[1] >= g[0] and (g[2] > 0 or g[3] == 1.0)  # without a turn its side does not matter
+    ]
     jobs = [
         (*g, label, name, overrides, seed, duration)
         for g in grid
