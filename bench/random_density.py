@@ -29,8 +29,9 @@ def run(job: tuple[float, int]) -> tuple[float, float]:
     R = PRESETS["random"].defaults["R"]
     scenario = make_scenario("random", np.random.default_rng(seed), N=N, side=factor * R * math.sqrt(N))
     env = PRESETS["random"].env_defaults
-    traj = simulate(scenario, env["max_cycles"] * env["dt"], record_every=1.0)
-    return factor, float(np.mean(np.linalg.norm(traj.q[-1] - traj.goals[-1], axis=-1) <= TOLERANCE))
+    duration = env["max_cycles"] * env["dt"]
+    traj = simulate(scenario, duration, record_every=1.0)
+    return factor, float(np.mean(traj.distance_to_goal(duration) <= TOLERANCE))
 
 
 def main(argv: list[str] | None = None) -> int:
