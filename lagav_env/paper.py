@@ -66,6 +66,11 @@ GOALS = np.array(
 )
 #: Initial speed (m/s) toward the goal.
 INITIAL_SPEED = 2.0
+#: Section VI's account of its run (Fig. 3): the agents (numbered 1..12) near their goals within
+#: :data:`NARRATIVE_TIME` seconds, and the agents it names the slowest.
+NARRATIVE_TIME = 400.0
+NARRATIVE_NEAR_GOAL = (8, 10, 11, 12)
+NARRATIVE_SLOWEST = (2, 4, 7)
 
 
 def table_i(

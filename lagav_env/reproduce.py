@@ -64,8 +64,8 @@ VARIANTS = {
     "paper": Variant(),
     "certified": Variant(alpha="certified", packing="valid", margin=0.05, setpoint="banked"),
 }
-#: The paper's account of its run (Section VI), for the side-by-side comparison.
-NARRATIVE = "agents 8, 10, 11, 12 near their goals within 400 s; 2, 4, 7 the slowest"
+#: An agent that ends farther than ARRIVAL_TOLERANCE from its goal and slower than this has stalled (m/s).
+STALL_SPEED = 0.01
 
 
 def arrival_times(traj: Trajectory, tolerance: float = ARRIVAL_TOLERANCE) -> list[float | None]:
@@ -162,14 +162,85 @@ def table(summary: dict) -> str:
     compare = summary.get("compared_with")
     if compare:
         rows.append((f"  {compare['variant']} variant", _arrivals(compare["arrival_time"])))
-        rows.append(("  paper's narrative", NARRATIVE))
-        rows.append(("  in short", summary["comparison"]))
     width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+    text = "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+    if summary.get("paper_comparison"):
+        text += "\n\nagainst the paper's account of Section VI:\n" + "\n".join(
+            f"  {line}" for line in summary["paper_comparison"]
+        )
+    return text
 
 
 def _arrivals(times: list[float | None]) -> str:
     return " ".join("-" if a is None else f"{a:.0f}" for a in times)
+
+
+def _agents(numbers) -> str:
+    return ", ".join(str(k) for k in numbers)
+
+
+def paper_comparison(summary: dict, final_distance: np.ndarray, final_speed: np.ndarray) -> list[str]:
+    """A few lines that set a Section VI run beside the paper's account of it: who is home by
+    :data:`paper.NARRATIVE_TIME`, against the agents the paper names, and why they differ.
+
+    ``final_distance``, ``final_speed``: each agent's distance to its goal (m) and speed (m/s) at the
+    end of the run, which tell stalled agents apart.
+    """
+    by = paper.NARRATIVE_TIME
+    tol = summary["arrival_tolerance"]
+    arrivals = summary["arrival_time"]
+    N = len(arrivals)
+    home = [i + 1 for i, a in enumerate(arrivals) if a is not None and a <= by]
+    never = [i + 1 for i, a in enumerate(arrivals) if a is None]
+    lines = [
+        f"the paper: agents {_agents(paper.NARRATIVE_NEAR_GOAL)} near their goals within {by:g} s, "
+        f"{_agents(paper.NARRATIVE_SLOWEST)} the slowest",
+        f"this run: {len(home)}/{N} within {tol:g} m of their goals by {by:g} s"
+        + (f" (agents {_agents(home)})" if 0 < len(home) < N else "")
+        + (
+            "; no agent arrives"
+            if len(never) == N
+            else f"; never: {_agents(never)}"
+            if never
+            else "; all arrive"
+        ),
+    ]
+    arrived = sorted((a, i + 1) for i, a in enumerate(arrivals) if a is not None)
+    if len(arrived) >= len(paper.NARRATIVE_SLOWEST):
+        slowest = arrived[-len(paper.NARRATIVE_SLOWEST) :][::-1]
+        lines.append("slowest here: " + ", ".join(f"agent {i} ({a:.0f} s)" for a, i in slowest))
+    compare = summary.get("compared_with")
+    if compare:
+        other = sum(a is not None and a <= by for a in compare["arrival_time"])
+        lines.append(f"the {compare['variant']} variant: {other}/{N} by {by:g} s")
+    eq17 = summary["certificate"]["eq17"]
+    if not summary["certificate"]["collision_free"]:
+        lines.append(
+            f"why: eq. (17) fails ({eq17['lhs']:.3f} >= {eq17['rhs']:.3f}): no proof covers this run, "
+            "its separation is measured, not guaranteed"
+        )
+    stalled = (final_distance > tol) & (final_speed < STALL_SPEED)
+    short = final_distance[stalled]
+    if summary["setpoint"] == "paper" and stalled.any():
+        lines.append(
+            "why: eq. (6) as printed moves a set-point only by what damping dissipates, nothing at rest:"
+        )
+        lines.append(
+            f"  {int(stalled.sum())} agents end at rest {short.min():.1f}-{short.max():.1f} m "
+            "from their goals (docs/design.md#the-paper-s-example-against-its-narrative)"
+        )
+        lines.append("the certified law with banked set-points: lagav reproduce --variant certified")
+    elif summary["setpoint"] == "banked" and not never:
+        lines.append("why: the banked rule pays each set-point move from the agent's own bank, so W stays")
+        lines.append(
+            f"  below the barrier (largest rise {summary['max_energy_increase']:.1e}, margin "
+            f"{summary['certificate_margin']:.3f}) while the agents keep moving"
+        )
+    elif stalled.any():
+        lines.append(
+            f"not home: agents {_agents(np.flatnonzero(stalled) + 1)} end at rest short of their goals"
+        )
+    return lines
 
 
 def _compared_with(variant: str, duration: float, dt: float, record_every: float, method: str) -> dict:
@@ -212,16 +283,13 @@ def reproduce(
         )
         wall = time.perf_counter() - start
         summary = summarize(scenario, traj, wall)
-        note = None
         if compare is not None:
             summary["compared_with"] = other.result()
-            home = sum(a is not None and a <= 400.0 for a in summary["arrival_time"])
-            home_other = sum(a is not None and a <= 400.0 for a in summary["compared_with"]["arrival_time"])
-            note = (
-                f"within {ARRIVAL_TOLERANCE} m of their goals by 400 s: {home}/{scenario.params.N} here, "
-                f"{home_other} in the {compare} variant; the paper says {NARRATIVE}"
-            )
-            summary["comparison"] = note
+    if scenario.name == "paper12":
+        summary["paper_comparison"] = paper_comparison(
+            summary, traj.distance_to_goal(traj.t[-1]), np.linalg.norm(traj.v[-1], axis=-1)
+        )
+    note = "\n".join(summary.get("paper_comparison", [])) or None
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     np.savez_compressed(
         out / "trajectories.npz",
