@@ -77,10 +77,10 @@ says which premise fails.)
 The set-point rule is the banked progression (``setpoint="banked"``, with ``lead``,
 ``crowd_lead``, ``turn`` and ``keep_right`` of :class:`~lagav_env.params.AgentParams`);
 ``setpoint="paper"`` is eq. (6) as printed, under which, with a certified ``alpha``, agents come
-to rest on their set-points far from their goals (README, "The banked set-point progression").
+to rest on their set-points far from their goals (docs/design.md#section-vi).
 The actuation (``mu = 500`` N for 1 kg, ``kappa = 2``) and the episodes (200 s) are chosen so
 that the certified law does the task within the episode where it can: measured by
-``python bench/banked_presets.py``, the README's table.
+``python bench/banked_presets.py`` (docs/results.md#the-banked-set-point-progression).
 
 With ``vehicle="terrain"`` the given ``kappa`` is kept; if it does not exceed
 ``gamma lam_hi / lam_lo`` (eq. 3), :class:`~lagav_env.params.AgentParams` raises. The defaults

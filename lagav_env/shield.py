@@ -25,7 +25,7 @@ additive   a force ``u^L_i = mu_i a_i``;             NONE: it bounds the force, 
 ========== ========================================= ============================================
 
 Actions are norm-saturated into the unit ball (the direction is kept). The proof sketches are in
-the README ("Shields"). Discrete time: the tank is debited with the work its force does in the
+docs/design.md#shields. Discrete time: the tank is debited with the work its force does in the
 integrator's own step and credited with the share ``refill`` of the damping's dissipation in that
 step; the whole ``u^L`` is scaled by the largest ``s`` the tank can pay for
 (:func:`lagav_env.sim.tank_scale`; a braking ``u^L`` refills it). What remains, the O(dt) error
@@ -88,8 +88,8 @@ SHIELD_MODES = {
     "tank": "policy picks the objective force; energy tanks keep W non-increasing (tank certificate)",
     "additive": "clip(u^L + u^a - kappa q'): NO guarantee, for comparison only",
 }
-#: Default share of the damping's dissipation that refills a tank (the rho of README, "Shields"). With 1,
-#: W is constant in continuous time (still W(t) <= W(0)): a tank gets back what the damping takes
+#: Default share of the damping's dissipation that refills a tank (rho, docs/design.md#tank-sizing).
+#: With 1, W is constant in continuous time (still W(t) <= W(0)): a tank gets back what the damping takes
 #: from the motion it paid for, so agents can travel any distance on a fixed budget; below 1 every
 #: metre drains it. Measured (one agent, the tank of the N = 8 circle, mu = 200 N, kappa = 1, 40 m
 #: to go): 0.5 stalls after 18 m, 0.9 arrives with a third of its tank left, 1 with all of it.

@@ -30,7 +30,7 @@ State per agent: position ``q``, velocity ``v = q'`` and set-point ``q^o``, arra
      bank is capped at its capacity (the agent's own share of ``W(0)``, see
      :meth:`lagav_env.scenario.Scenario.initial_state`). So ``W = V + sum_i B_i`` changes over a
      step only by the discrete error of the pair terms, what the cap discards and the unrefunded
-     share: see README, "The banked set-point progression".
+     share: docs/design.md#bank-discrete.
 
 Diagnostics accumulate over every step: the smallest pair distance and its time, the largest
 ``||u_i|| / mu_i`` per agent (before the limit), the number of saturated steps, the steps in
@@ -60,7 +60,7 @@ from lagav_env.control.setpoint import (
 from lagav_env.params import SwarmParams
 from lagav_env.vehicles import acceleration, kinetic_energy, mass_times
 
-#: Default step (s); see README "Step-size study" for the convergence figures behind it.
+#: Default step (s); docs/results.md#step-size-study has the convergence figures behind it.
 DEFAULT_DT = 0.01
 #: Integration methods. Both step eq. (1) by semi-implicit Euler and the set-point by the
 #: budgeted eq. (6); ``"imex"`` takes the objective term implicitly (:func:`implicit_objective`),

@@ -2,7 +2,7 @@
 
 The set-point ``q^o`` moves toward the goal ``q*``. Eq. (6), the rule of the paper
 (``setpoint="paper"``; the package's default is the banked progression, :func:`bank_step` and
-:func:`lead_target`, whose derivation is in the README, "The banked set-point progression"):
+:func:`lead_target`, derived in docs/design.md#banked):
 
 * if moving ``q^o`` toward ``q*`` would raise ``V^o`` (``dV^o/dq^o . (q* - q^o) > 0``), its speed
   is ``eps kappa / mubar * ||q'||^2 / ||dV^o/dq^o||`` along ``(q* - q^o) / ||q* - q^o||``;
@@ -110,8 +110,9 @@ def setpoint_step(q, qo, i, goal, budget, kappa_o, alpha, beta, dt):
 def bank_step(q, qo, i, target, level, vo, kappa_o, alpha, beta, dt):
     """Banked progression: move ``qo[i]`` (in place) toward ``target`` as far as the bank pays.
 
-    The move is :func:`setpoint_step` with the bank's ``level`` as its budget (so it keeps eq. (6)'s
-    gain ``kappa^o`` and never raises ``V^o`` by more than ``level``); the bank then pays the exact
+    The move is :func:`setpoint_step` with the bank's ``level`` as its budget: where it raises ``V^o``
+    it goes as far toward ``target`` as ``level`` pays, elsewhere it follows eq. (6)'s fast-branch flow
+    (gain ``kappa^o``), and it never raises ``V^o`` by more than ``level``. The bank then pays the exact
     change of ``V^o_i`` that the move caused, and is credited when the move lowers it. ``vo`` is
     ``V^o_i`` before the move (at ``q[i]`` and the old ``qo[i]``). Returns ``(new level, distance
     moved, V^o_i after the move)``; the level is never below 0 for ``level >= 0``. With a bank of

@@ -147,7 +147,7 @@ def test_moving_goal_keeps_V_non_increasing_and_stalls_once_caught_up():
     Whatever q*(t) does, eq. (6) rate-limits q^o, so V never grows (up to the discretisation
     error). But q^o's progress is paid by the agent's own dissipation: once the agent has caught
     its set-point and come to rest, q^o cannot move, and the goal escapes. This is the paper's
-    law, not a fault of the integrator (README, "What an accurate integration shows").
+    law, not a fault of the integrator (docs/design.md#section-vi).
     """
     agent = AgentParams(vehicle=DoubleIntegrator(1.0), mu=50.0, kappa=4.0, alpha=2.0)
     params = SwarmParams(agents=(agent,), R=6.0, r=2.0, h=5.0, setpoint="paper")
@@ -198,7 +198,7 @@ def chase() -> Scenario:
 
 
 def test_explicit_objective_pumps_energy_where_the_agent_crosses_its_setpoint():
-    """The finding behind the default method (README, "What an accurate integration shows")."""
+    """The finding behind the default method (docs/design.md#section-vi)."""
     implicit = simulate(chase(), 100.0, record_every=0.05, method="imex")
     explicit = simulate(chase(), 100.0, record_every=0.05, method="explicit")
     # the same motion (to O(dt)) until the agent catches its set-point near t = 70 s
