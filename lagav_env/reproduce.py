@@ -227,7 +227,7 @@ def paper_comparison(summary: dict, final_distance: np.ndarray, final_speed: np.
         )
         lines.append(
             f"  {int(stalled.sum())} agents end at rest {short.min():.1f}-{short.max():.1f} m "
-            "from their goals (docs/design.md#the-paper-s-example-against-its-narrative)"
+            "from their goals (docs/design.md#section-vi)"
         )
         lines.append("the certified law with banked set-points: lagav reproduce --variant certified")
     elif summary["setpoint"] == "banked" and not never:
