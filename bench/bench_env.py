@@ -35,7 +35,7 @@ repeat and a warm-up (numba compiles or loads its cache on the first call) are n
 Repeats run round-robin (repeat 1 of every row, then repeat 2, ...), so that a slow spell of the
 machine falls on all rows alike. The table gives the median steps/s over the repeats, the
 min-max spread, and the ratio of medians to MPE2 ``simple_spread`` (N = 12, random) measured in the
-same run; absolute numbers depend on the machine, the ratios much less. The target of the issue,
+same run; absolute numbers depend on the machine, the ratios much less. The project's target,
 lagav circle at least 10x MPE2 at N = 12, is reported, never asserted.
 """
 
