@@ -19,11 +19,14 @@ r                           the scenario's avoidance radius, m (a collision is a
 time to goal                mean episode duration ``num_steps * dt`` over the successful ones, s
 final distance to goal      mean over agents and episodes of ``||q*_i - q_i||`` at the episode's end, m
 control effort              mean over agents and episodes of ``sum_steps control_ratio^2 dt``, s
-max u/mu                    largest ``control_ratio`` (``||u|| / mu`` before the actuator limit)
+max requested u/mu          largest ``||u||/mu`` the policy requested before the cap (under a shield:
+                            the force the shield asked for; the episodes' ``max_control_ratio``);
+                            the applied force never exceeds mu
 shield rate                 share of agent-steps with ``shield_active`` ("—" without a shield)
 max W increase              largest ``w_increase`` (shields only): the discrete error of W
 certified                   share of episodes whose reset reported ``certified`` (shields only)
-note                        why a combination was skipped (ORCA in 3-D, analytic on moving goals)
+note                        why a combination was skipped (ORCA in 3-D, analytic on moving goals),
+                            or that Ctrl-C cut it short
 =========================== =====================================================================
 """
 
@@ -33,6 +36,7 @@ import argparse
 import csv
 import math
 import os
+import signal
 import sys
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
@@ -44,8 +48,10 @@ from typing import Any
 
 import numpy as np
 
+from lagav_env._cli_checks import Interrupted, Parser, integer, out_folder, plain, require
+from lagav_env._cli_checks import run as run_cli
 from lagav_env.baselines.common import Unsupported, read_observations
-from lagav_env.baselines.registry import POLICIES, check_policy_name, make_policy
+from lagav_env.baselines.registry import POLICIES, check_policy_name, make_policy, require_policy
 from lagav_env.shield import SHIELD_MODES, CertificateWarning
 
 #: ``--shield`` values; "none" is the plain environment.
@@ -64,7 +70,7 @@ COLUMNS = (
     ("time_to_goal", "time to goal (s)"),
     ("final_goal_distance", "final distance to goal (m)"),
     ("control_effort", "control effort (s)"),
-    ("max_control_ratio", "max u/mu"),
+    ("max_requested_ratio", "max requested u/mu"),
     ("shield_rate", "shield rate"),
     ("max_w_increase", "max W increase"),
     ("certified", "certified"),
@@ -73,6 +79,8 @@ COLUMNS = (
 #: Output files written into ``--out``.
 OUTPUTS = ("evaluation.md", "evaluation.csv", "evaluation.png", "episodes.csv")
 MISSING = "—"
+#: ``lagav evaluate`` without ``--policy``.
+DEFAULT_POLICIES = ("analytic", "naive", "orca")
 
 
 @dataclass(frozen=True)
@@ -100,21 +108,29 @@ def make_env(
     return env if shield == "none" else lagav_env.shield(env, shield)
 
 
+def start_episode(env: Any, policy: str, seed: int) -> tuple[Any, dict, dict]:
+    """Policy ``policy`` (:func:`~lagav_env.baselines.registry.make_policy`) built for ``env`` and
+    both reset with ``seed``: ``(policy, observations, infos)``, ready for the first step."""
+    built = make_policy(policy, env, seed=seed)
+    observations, infos = env.reset(seed=seed)
+    built.reset(observations)
+    return built, observations, infos
+
+
 def run_episode(task: Episode) -> dict[str, Any]:
     """Run one seeded episode to its end and return its metrics (see the module for their meaning).
 
     The keys are those of :class:`Episode` and ``steps``, ``success``, ``collided``,
     ``collision_agent_steps``, ``min_distance``, ``duration`` (s), ``final_goal_distance`` (m, mean
-    over agents), ``control_effort`` (mean over agents), ``max_control_ratio``,
+    over agents), ``control_effort`` (mean over agents), ``max_control_ratio`` (the largest
+    ``||u||/mu`` the policy requested, before the cap),
     ``shield_active_steps`` and ``agent_steps``, ``w_increase`` and ``certified`` (None where the
     environment does not report them).
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CertificateWarning)  # recorded as "certified" instead
         env = make_env(task.scenario, task.shield, task.overrides, task.max_cycles)
-        policy = make_policy(task.policy, env, seed=task.seed)
-        observations, infos = env.reset(seed=task.seed)
-    policy.reset(observations)
+        policy, observations, infos = start_episode(env, task.policy, task.seed)
     certified = [i["certified"] for i in infos.values() if "certified" in i]
     N = len(env.possible_agents)
     effort = np.zeros(N)
@@ -185,7 +201,7 @@ def aggregate(row: Row) -> dict[str, Any]:
         time_to_goal=float(np.mean(successes)) if successes else None,
         final_goal_distance=float(np.mean([e["final_goal_distance"] for e in eps])),
         control_effort=float(np.mean([e["control_effort"] for e in eps])),
-        max_control_ratio=max(e["max_control_ratio"] for e in eps),
+        max_requested_ratio=max(e["max_control_ratio"] for e in eps),
     )
     if row.shield != "none":
         out["shield_rate"] = sum(e["shield_active_steps"] for e in eps) / sum(e["agent_steps"] for e in eps)
@@ -254,28 +270,49 @@ def plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     fig.savefig(path, dpi=DPI)
 
 
-def run_all(tasks: Sequence[Episode], workers: int, progress: bool = True) -> list[dict[str, Any]]:
-    """Every task's metrics, in the order of ``tasks``, with ``workers`` processes (1: this one).
+def _ignore_interrupts() -> None:
+    """Worker start-up: Ctrl-C is the parent's to handle (no traceback from each worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_all(
+    tasks: Sequence[Episode], workers: int, progress: bool = True, results: list | None = None
+) -> list[dict[str, Any]]:
+    """Every task's metrics, in the order of ``tasks``, with ``workers`` processes (1: this one),
+    appended to ``results`` (a new list by default), which keeps the finished ones on Ctrl-C.
 
     Worker processes are started with ``spawn`` (safe with numba and threads, the same on every
     platform); each episode builds its own environment and policy from its task alone, so the
-    results do not depend on ``workers``.
+    results do not depend on ``workers``. On Ctrl-C the episodes not yet started are cancelled.
     """
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress)
-    results = []
-    if workers == 1:
-        for task in tasks:
-            results.append(run_episode(task))
-            bar.update()
-    else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            for result in pool.map(run_episode, tasks):
-                results.append(result)
+    results = [] if results is None else results
+    with tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress) as bar:
+        if workers == 1:
+            for task in tasks:
+                results.append(run_episode(task))
                 bar.update()
-    bar.close()
+            return results
+        context = get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_interrupts) as pool:
+            try:
+                for result in pool.map(run_episode, tasks):
+                    results.append(result)
+                    bar.update()
+            except KeyboardInterrupt:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
     return results
+
+
+class PartialEvaluation(Interrupted):
+    """Ctrl-C during :func:`evaluate`: ``rows`` and ``episodes`` of the episodes that had finished
+    (of ``total``); rows left incomplete say so in ``note``."""
+
+    def __init__(self, rows: list[dict[str, Any]], episodes: list[dict[str, Any]], total: int):
+        super().__init__(f"{len(episodes)} of {total} episodes finished")
+        self.rows, self.episodes, self.total = rows, episodes, total
 
 
 def check_names(policies: Iterable[str], shields: Iterable[str], scenarios: Iterable[str]) -> None:
@@ -333,10 +370,22 @@ def evaluate(
                 for k in range(episodes):
                     tasks.append(Episode(scenario, shield, policy, seed + k, settings, max_cycles))
                     owners.append(row)
-    results = run_all(tasks, workers, progress)
-    for row, result in zip(owners, results, strict=True):
+    results: list[dict[str, Any]] = []
+    try:
+        run_all(tasks, workers, progress, results)
+    except KeyboardInterrupt:
+        raise PartialEvaluation(_table(rows, owners, results, episodes), results, len(tasks)) from None
+    return _table(rows, owners, results, episodes), results
+
+
+def _table(rows: list[Row], owners: list[Row], results: list[dict[str, Any]], episodes: int) -> list[dict]:
+    """The table rows once ``results`` (those of the first tasks, all when finished) are in."""
+    for row, result in zip(owners[: len(results)], results, strict=True):
         row.episodes.append(result)
-    return [aggregate(row) for row in rows], results
+    for row in rows:
+        if not row.note and len(row.episodes) < episodes:
+            row.note = f"interrupted after {len(row.episodes)} of {episodes} episodes"
+    return [aggregate(row) for row in rows]
 
 
 def write_outputs(
@@ -359,13 +408,16 @@ def write_outputs(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``lagav evaluate``."""
     from lagav_env.cli import _override
+    from lagav_env.scenarios import PRESETS
 
     add = parser.add_argument
     add(
         "--policy",
         action="append",
         metavar="NAME",
-        help=f"one of {', '.join(POLICIES)}, or model:PATH (repeatable; default: analytic, naive, orca)",
+        help=f"one of {', '.join(POLICIES)}, or model:PATH (repeatable; default: "
+        f"{', '.join(DEFAULT_POLICIES)}; orca needs pyrvo, the baselines extra: without it, name the "
+        "policies with --policy)",
     )
     add(
         "--shield",
@@ -373,7 +425,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="MODE",
         help=f"one of {', '.join(SHIELDS)} (repeatable; default: none)",
     )
-    add("--scenario", action="append", metavar="PRESET", help="preset name (repeatable; default: circle)")
+    add(
+        "--scenario",
+        action="append",
+        metavar="PRESET",
+        help=f"one of {', '.join(sorted(PRESETS))} (repeatable; default: circle)",
+    )
     add(
         "--set",
         type=_override,
@@ -382,12 +439,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="scenario override or environment option for every scenario, e.g. --set N=6 (repeatable)",
     )
-    add("--episodes", type=int, default=10, help="episodes per combination (default 10)")
-    add("--seed", type=int, default=0, help="episode k uses seed + k (default 0)")
-    add("--max-cycles", type=int, default=None, help="episode length in steps (default: the preset's)")
+    add("--episodes", type=integer(1), default=10, help="episodes per combination (default 10)")
+    add("--seed", type=integer(0), default=0, help="episode k uses seed + k (default 0)")
+    add("--max-cycles", type=integer(1), default=None, help="episode length in steps (default: the preset's)")
     add(
         "--workers",
-        type=int,
+        type=integer(1),
         default=min(2, os.cpu_count() or 1),
         help="processes sharing the episodes (default min(2, cpu count)); the results do not depend on it",
     )
@@ -396,26 +453,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``lagav evaluate`` with parsed ``args``: evaluate, write the outputs, print the table."""
+    """``lagav evaluate`` with parsed ``args``: check them, evaluate, write the outputs, print the table.
+
+    Everything a user can get wrong (names, ``--out``, a missing extra) is checked before the first
+    episode. On Ctrl-C the finished episodes are written (rows left incomplete say so) and
+    :class:`~lagav_env._cli_checks.Interrupted` says where.
+    """
+    policies = args.policy or list(DEFAULT_POLICIES)
+    shields, scenarios = args.shield or ["none"], args.scenario or ["circle"]
+    check_names(policies, shields, scenarios)
+    out = out_folder(args.out)
+    require("render", "matplotlib", needs="evaluation.png needs")
+    hint = "" if args.policy else "; the default policies include orca: choose others with --policy"
+    for name in dict.fromkeys(policies):
+        require_policy(name, hint)
     overrides = dict(args.set)
-    rows, episodes = evaluate(
-        args.policy or ["analytic", "naive", "orca"],
-        args.shield or ["none"],
-        args.scenario or ["circle"],
-        args.episodes,
-        args.seed,
-        overrides,
-        args.max_cycles,
-        args.workers,
-        progress=not args.quiet,
-    )
     last = args.seed + args.episodes - 1
     header = (
         f"# lagav evaluate\n\n{args.episodes} episodes per row, seeds {args.seed}..{last}"
         + (f", max_cycles {args.max_cycles}" if args.max_cycles else "")
         + (f", overrides {overrides}" if overrides else "")
     )
-    paths = write_outputs(rows, episodes, Path(args.out), header)
+    try:
+        rows, episodes = evaluate(
+            policies, shields, scenarios, args.episodes, args.seed, overrides, args.max_cycles,
+            args.workers, progress=not args.quiet,
+        )  # fmt: skip
+    except PartialEvaluation as stop:
+        if not stop.episodes:
+            raise Interrupted("no episode had finished; nothing was written") from None
+        write_outputs(stop.rows, stop.episodes, out, f"{header}; interrupted: {stop}")
+        raise Interrupted(f"{stop}; wrote them to {out}/ ({', '.join(OUTPUTS)})") from None
+    paths = write_outputs(rows, episodes, out, header)
     print(markdown_table(rows), end="")
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
@@ -423,14 +492,10 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: ``python -m lagav_env.baselines.evaluate`` (the same as ``lagav evaluate``)."""
-    parser = argparse.ArgumentParser(prog="lagav evaluate", description=__doc__.split("\n")[0])
+    parser = Parser(prog="lagav evaluate", description=plain(__doc__.split("\n")[0]))
     add_arguments(parser)
     args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except ValueError as err:
-        print(f"lagav evaluate: error: {err}", file=sys.stderr)
-        return 2
+    return run_cli("lagav evaluate", lambda: run(args))
 
 
 if __name__ == "__main__":

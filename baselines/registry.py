@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from lagav_env._cli_checks import install, require
 from lagav_env.baselines.adversarial import CentroidAdversary, NearestNeighbourAdversary, RandomAdversary
 from lagav_env.baselines.analytic import AnalyticPolicy
 from lagav_env.baselines.common import ActionDict, Baseline, ObsDict
@@ -24,6 +25,8 @@ POLICIES: dict[str, type[Baseline]] = {
     "adv-random": RandomAdversary,
 }
 MODEL_PREFIX = "model:"
+#: Policy (``MODEL_PREFIX``: every model) -> the optional extra of pyproject.toml and the modules it needs.
+POLICY_EXTRAS = {"orca": ("baselines", ("pyrvo",)), MODEL_PREFIX: ("train", ("stable_baselines3", "torch"))}
 
 
 class LearnedPolicy(Baseline):
@@ -45,6 +48,16 @@ def check_policy_name(name: str) -> None:
     raise ValueError(f"unknown policy {name!r}; known: {sorted(POLICIES)} or {MODEL_PREFIX}PATH")
 
 
+def require_policy(name: str, hint: str = "") -> None:
+    """Raise :class:`~lagav_env._cli_checks.MissingExtra` (a ``ValueError`` and an ``ImportError``)
+    naming the missing module and its install line if policy ``name`` needs an extra that is not
+    installed (:data:`POLICY_EXTRAS`); ``hint`` is appended to the message."""
+    key = MODEL_PREFIX if name.startswith(MODEL_PREFIX) else name
+    if key in POLICY_EXTRAS:
+        extra, modules = POLICY_EXTRAS[key]
+        require(extra, *modules, needs=f"policy {name!r} needs", hint=hint)
+
+
 def make_policy(name: str, env: Any, seed: int | np.random.Generator | None = None) -> Baseline:
     """The policy ``name`` for ``env``: a key of :data:`POLICIES`, or ``"model:PATH"`` for a model
     saved by ``training`` (loaded by ``training.load_policy(PATH, env)``; ``seed`` unused).
@@ -52,12 +65,14 @@ def make_policy(name: str, env: Any, seed: int | np.random.Generator | None = No
     Raises
     ------
     ValueError
-        Unknown name (lists the known ones); for ``model:``, ``training`` not importable or no
-        model at ``PATH``; whatever ``load_policy`` raises for a model that does not fit ``env``.
+        Unknown name (lists the known ones); an extra the policy needs is missing
+        (:func:`require_policy`); no model at ``PATH``; whatever ``load_policy`` raises for a model
+        that does not fit ``env``.
     lagav_env.baselines.common.Unsupported
         The policy cannot run on ``env`` (e.g. ORCA in 3-D).
     """
     check_policy_name(name)
+    require_policy(name)
     if name in POLICIES:
         return POLICIES[name](env, seed=seed)
     path = name[len(MODEL_PREFIX) :]
@@ -65,8 +80,7 @@ def make_policy(name: str, env: Any, seed: int | np.random.Generator | None = No
         from lagav_env.training import load_policy
     except ImportError as err:
         raise ValueError(
-            f"policy {name!r} needs lagav_env.training, which cannot be imported ({err}); install the "
-            "'train' extra: pip install 'lagav_env[train]'"
+            f"policy {name!r} needs lagav_env.training, which cannot be imported ({err}): {install('train')}"
         ) from err
     try:
         act = load_policy(path, env)

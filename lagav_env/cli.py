@@ -1,14 +1,36 @@
-"""The ``lagav`` command."""
+"""lagav: the paper's Section VI example, its certificate, policy evaluations, videos and training.
+
+Every error a user can cause is one line on stderr, found before the work starts, with exit code 2;
+Ctrl-C stops a command with exit code 130 and one line saying what it kept.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+import time
 from pathlib import Path
 
+import lagav_env
 from lagav_env import paper
+from lagav_env._cli_checks import (
+    Interrupted,
+    Parser,
+    UsageError,
+    integer,
+    out_file,
+    out_folder,
+    plain,
+    require,
+    run,
+    seconds,
+)
 from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD, METHODS
+
+#: What ``lagav reproduce`` writes into ``--out``.
+REPRODUCE_OUTPUTS = ("summary.json", "trajectories.npz", "fig3.png", "diagnostics.png")
 
 
 def _alpha(text: str) -> float | str:
@@ -17,11 +39,11 @@ def _alpha(text: str) -> float | str:
     try:
         value = float(text)
     except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(
-            f"alpha must be a positive number, 'table', 'certified' or 'certified-sharp', got {text!r}"
-        ) from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"alpha must be positive, got {value}")
+            f"alpha must be a finite number > 0, 'table', 'certified' or 'certified-sharp', got {text!r}"
+        )
     return value
 
 
@@ -75,7 +97,7 @@ def _scenario(args: argparse.Namespace):
         try:
             layout = json.loads(Path(args.layout).read_text())
         except (OSError, json.JSONDecodeError) as err:
-            raise ValueError(f"--layout {args.layout}: {err}") from None
+            raise ValueError(f"--layout {args.layout}: {getattr(err, 'strerror', None) or err}") from None
         if not isinstance(layout, dict):
             raise ValueError(f"--layout {args.layout}: a JSON object with 'starts' and 'goals' expected")
         return make_scenario("custom", np.random.default_rng(0), **layout)
@@ -93,19 +115,32 @@ def _scenario(args: argparse.Namespace):
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    out = out_folder(args.out)
+    if not args.no_figures:
+        require("render", "matplotlib", needs="the figures need", hint=", or pass --no-figures")
+    scenario = _scenario(args)
     from lagav_env.reproduce import reproduce, table
 
-    summary = reproduce(
-        Path(args.out),
-        _scenario(args),
-        duration=args.duration,
-        dt=args.dt,
-        record_every=args.record_every,
-        figures=not args.no_figures,
-        progress=not args.quiet,
-        method=args.method,
-        compare="paper" if args.variant == "certified" else None,
-    )
+    existed, start = out.exists(), time.time()
+    try:
+        summary = reproduce(
+            out,
+            scenario,
+            duration=args.duration,
+            dt=args.dt,
+            record_every=args.record_every,
+            figures=not args.no_figures,
+            progress=not args.quiet,
+            method=args.method,
+            compare="paper" if args.variant == "certified" else None,
+        )
+    except KeyboardInterrupt:
+        written = [n for n in REPRODUCE_OUTPUTS if (out / n).exists() and (out / n).stat().st_mtime >= start]
+        if not existed and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # the empty folder this run made
+        raise Interrupted(
+            f"wrote only {', '.join(written)} in {out}" if written else "nothing was written"
+        ) from None
     print(table(summary))
     print(
         f"wrote {args.out}/summary.json, trajectories.npz"
@@ -119,7 +154,7 @@ def _certify(args: argparse.Namespace) -> int:
 
     cert = certify(_scenario(args))
     print(json.dumps(cert.as_dict(), indent=2) if args.json else cert.report())
-    return 0
+    return 0 if cert.collision_free else 1
 
 
 def _override(text: str) -> tuple[str, object]:
@@ -133,45 +168,50 @@ def _override(text: str) -> tuple[str, object]:
 
 
 def _video(args: argparse.Namespace) -> int:
-    import numpy as np
+    from lagav_env.baselines.evaluate import start_episode
+    from lagav_env.baselines.registry import check_policy_name, require_policy
+    from lagav_env.render import VIDEO_SUFFIXES, write_video
 
-    import lagav_env
-    from lagav_env.baselines import AnalyticPolicy
-    from lagav_env.render import write_video
-
+    out = out_file(args.out, VIDEO_SUFFIXES)
+    require("render", needs="lagav video needs")
+    if out.suffix.lower() == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise UsageError(
+                f"--out {out}: writing .mp4 needs imageio-ffmpeg, which is not installed: "
+                "pip install imageio-ffmpeg, or write a .gif"
+            ) from None
+    check_policy_name(args.policy)
+    require_policy(args.policy)
     env = lagav_env.parallel_env(args.scenario, render_mode="rgb_array", **dict(args.set))
-    obs, _ = env.reset(seed=args.seed)
-    if args.policy == "analytic":
-        policy = AnalyticPolicy(env)
-        policy.reset(obs)
-    else:
-        rng = np.random.default_rng(args.seed)
-
-        def policy(observations):
-            return {a: rng.uniform(-1, 1, env.n).astype(np.float32) for a in observations}
-
+    policy, obs, _ = start_episode(env, args.policy, args.seed)
     frames = [env.render()]
-    every = max(1, args.every)
     step = 0
     while env.agents and (args.steps is None or step < args.steps):
         obs, _, _, _, _ = env.step(policy(obs))
         step += 1
-        if step % every == 0:
+        if step % args.every == 0:
             frames.append(env.render())
-    path = write_video(frames, args.out, fps=args.fps)
+    path = write_video(frames, out, fps=args.fps)
     env.close()
     print(f"wrote {path}: {len(frames)} frames of {step} steps ({step * env.dt:g} s)")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lagav", description=__doc__)
+    from lagav_env.baselines import evaluate
+    from lagav_env.baselines.registry import MODEL_PREFIX, POLICIES
+    from lagav_env.scenarios import PRESETS
+
+    parser = Parser(prog="lagav", description=plain(__doc__))
+    parser.add_argument("--version", action="version", version=f"lagav_env {lagav_env.__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     rep = sub.add_parser("reproduce", help="run the paper's Section VI example (Table I) and summarise it")
     rep.add_argument("--out", default="out/paper12", help="output folder (default: out/paper12)")
-    rep.add_argument("--duration", type=float, default=paper.DURATION, help="simulated seconds (20000)")
-    rep.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"integration step, s ({DEFAULT_DT})")
+    rep.add_argument("--duration", type=seconds, default=paper.DURATION, help="simulated seconds (20000)")
+    rep.add_argument("--dt", type=seconds, default=DEFAULT_DT, help=f"integration step, s ({DEFAULT_DT})")
     rep.add_argument(
         "--method",
         choices=sorted(METHODS),
@@ -180,34 +220,47 @@ def build_parser() -> argparse.ArgumentParser:
         + "; ".join(f"{k} = {v}" for k, v in METHODS.items())
         + f" (default {DEFAULT_METHOD})",
     )
-    rep.add_argument("--record-every", type=float, default=1.0, help="recording interval, s (1.0)")
-    rep.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib needed)")
+    rep.add_argument("--record-every", type=seconds, default=1.0, help="recording interval, s (1.0)")
+    rep.add_argument(
+        "--no-figures", action="store_true", help="skip the figures (no matplotlib, the render extra, needed)"
+    )
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_variant(rep)
     rep.set_defaults(func=_reproduce)
 
     vid = sub.add_parser("video", help="write a GIF (or MP4) of one episode of an environment preset")
-    vid.add_argument("--scenario", default="circle", help="preset name (default circle)")
-    vid.add_argument("--policy", choices=("analytic", "random"), default="analytic")
-    vid.add_argument("--out", default="out/episode.gif", help="output file, .gif or .mp4")
-    vid.add_argument("--seed", type=int, default=0)
     vid.add_argument(
-        "--steps", type=int, default=None, help="stop after this many steps (default: episode end)"
+        "--scenario",
+        choices=sorted(PRESETS),
+        default="circle",
+        metavar="PRESET",
+        help=f"preset: {', '.join(sorted(PRESETS))} (default circle)",
     )
-    vid.add_argument("--every", type=int, default=2, help="keep every k-th frame (default 2)")
-    vid.add_argument("--fps", type=int, default=20)
+    vid.add_argument(
+        "--policy",
+        default="analytic",
+        metavar="NAME",
+        help=f"one of {', '.join(POLICIES)}, or {MODEL_PREFIX}PATH (default analytic)",
+    )
+    vid.add_argument(
+        "--out", default="out/episode.gif", help="output file, .gif or .mp4 (.mp4 needs imageio-ffmpeg)"
+    )
+    vid.add_argument("--seed", type=integer(0), default=0, help="reset and policy seed (default 0)")
+    vid.add_argument(
+        "--steps", type=integer(1), default=None, help="stop after this many steps (default: episode end)"
+    )
+    vid.add_argument("--every", type=integer(1), default=2, help="keep every k-th frame (default 2)")
+    vid.add_argument("--fps", type=integer(1), default=20, help="frames per second (default 20)")
     vid.add_argument(
         "--set", type=_override, action="append", default=[], metavar="KEY=VALUE",
         help="scenario override or environment option, e.g. --set N=8 --set mu=5000 (repeatable)",
     )  # fmt: skip
     vid.set_defaults(func=_video)
 
-    from lagav_env.baselines import evaluate
-
     ev = sub.add_parser(
         "evaluate",
         help="compare policies under shields on presets over seeded episodes (Markdown, CSV, PNG)",
-        description=evaluate.__doc__.split("\n")[0],
+        description=plain(evaluate.__doc__.split("\n")[0]),
     )
     evaluate.add_arguments(ev)
     ev.set_defaults(func=evaluate.run)
@@ -220,7 +273,12 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("rest", nargs=argparse.REMAINDER)
     tr.set_defaults(func=_train)
 
-    cer = sub.add_parser("certify", help="evaluate Prop. 4.3's certificate for the Section VI example")
+    cer = sub.add_parser(
+        "certify",
+        help="evaluate Prop. 4.3's certificate for the Section VI example (exit 1 if NOT covered)",
+        epilog="exit status: 0 if the certificate covers the start (collision-free by Prop. 4.3), 1 if it "
+        "does not, 2 for a usage error",
+    )
     cer.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_variant(cer)
     cer.set_defaults(func=_certify)
@@ -228,6 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _train(args: argparse.Namespace) -> int:
+    require("train", needs="lagav train needs")  # before training.train imports them
     from lagav_env.training.train import main as train_main
 
     return train_main(args.rest)
@@ -236,13 +295,9 @@ def _train(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["train"]:  # its own parser, options and help included
-        return _train(argparse.Namespace(rest=argv[1:]))
+        return run("lagav train", lambda: _train(argparse.Namespace(rest=argv[1:])))
     args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except ValueError as err:
-        print(f"lagav: error: {err}", file=sys.stderr)
-        return 2
+    return run(f"lagav {args.command}", lambda: args.func(args))
 
 
 if __name__ == "__main__":

@@ -31,18 +31,18 @@ KernelAgents = namedtuple(
 )
 
 
-def _finite(name: str, value: float) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value
+def _finite(name: str, value: float, allowed: str = "be a finite number") -> float:
+    """``value`` as a float, or a ``ValueError``: ``"<name> must <allowed>, got <value>"``."""
+    number = isinstance(value, (int, float, np.integer, np.floating))
+    if isinstance(value, (bool, np.bool_)) or not (number and math.isfinite(value)):
+        raise ValueError(f"{name} must {allowed}, got {value!r}")
+    return float(value)
 
 
 def _positive(name: str, value: float) -> float:
-    if _finite(name, value) <= 0:
-        raise ValueError(f"{name} must be positive, got {value!r}")
+    allowed = "be a finite number > 0"
+    if _finite(name, value, allowed) <= 0:
+        raise ValueError(f"{name} must {allowed}, got {value!r}")
     return float(value)
 
 
@@ -123,18 +123,17 @@ class AgentParams:
             "crowd_lead",
         ):
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
-        object.__setattr__(self, "a", _finite("a", self.a))
-        object.__setattr__(self, "eps_setpoint", _finite("eps_setpoint", self.eps_setpoint))
-        object.__setattr__(self, "turn", _finite("turn", self.turn))
-        if not 0 <= self.turn <= 90:
-            raise ValueError(f"turn must lie in [0, 90] degrees, got {self.turn!r}")
-        object.__setattr__(self, "keep_right", _finite("keep_right", self.keep_right))
-        if not 0 <= self.keep_right <= 1:
-            raise ValueError(f"keep_right must lie in [0, 1], got {self.keep_right!r}")
-        if self.a < 0:
-            raise ValueError(f"a must be >= 0 (eq. 7), got {self.a!r}")
-        if not 0 < self.eps_setpoint < 1:
-            raise ValueError(f"eps_setpoint must lie in (0, 1) (eq. 6), got {self.eps_setpoint!r}")
+        rules = {
+            "a": ("be >= 0 (eq. 7) and finite", lambda x: x >= 0),
+            "eps_setpoint": ("lie in (0, 1) (eq. 6)", lambda x: 0 < x < 1),
+            "turn": ("lie in [0, 90] degrees", lambda x: 0 <= x <= 90),
+            "keep_right": ("lie in [0, 1]", lambda x: 0 <= x <= 1),
+        }
+        for name, (allowed, ok) in rules.items():
+            value = _finite(name, getattr(self, name), allowed)
+            if not ok(value):
+                raise ValueError(f"{name} must {allowed}, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, value)
         veh = self.vehicle
         kappa_min = veh.gamma * veh.lam_hi / veh.lam_lo
         if self.kappa <= kappa_min:

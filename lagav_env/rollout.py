@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -96,21 +97,25 @@ def simulate(
         return nearest
 
     diagnostics.note_state(record(0, 0.0), 0.0)
-    bar = _progress(n_records, progress)
     time = 0.0
-    for k in range(n_records):
-        steps = min(steps_per_record, total_steps - k * steps_per_record)
-        goal0 = scenario.goal(time)
-        span = steps * dt
-        goal_vel = (scenario.goal(time + span) - goal0) / span
-        run_steps(params, state, dt, steps, diagnostics, cfg, goal0, goal_vel)
-        interval_min[k], interval_ratio[k] = diagnostics.close_window()
-        time = (k * steps_per_record + steps) * dt
-        if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
-            raise FloatingPointError(f"the state stopped being finite before t = {time} s")
-        record(k + 1, time)
-        bar.update(1)
-    bar.close()
+    with _progress(n_records, progress) as bar:
+        if not bar.disable:  # compile (or load) the kernel on a copy first, so that the ETA is the run's
+            goal0, still = scenario.goal(0.0), np.zeros((params.N, params.n))
+            run_steps(params, copy.deepcopy(state), dt, 1, Diagnostics(params.N), cfg, goal0, still)
+            bar.set_description("simulating")
+            bar.reset()
+        for k in range(n_records):
+            steps = min(steps_per_record, total_steps - k * steps_per_record)
+            goal0 = scenario.goal(time)
+            span = steps * dt
+            goal_vel = (scenario.goal(time + span) - goal0) / span
+            run_steps(params, state, dt, steps, diagnostics, cfg, goal0, goal_vel)
+            interval_min[k], interval_ratio[k] = diagnostics.close_window()
+            time = (k * steps_per_record + steps) * dt
+            if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
+                raise FloatingPointError(f"the state stopped being finite before t = {time} s")
+            record(k + 1, time)
+            bar.update(1)
     W = V + bank.sum(axis=1)
     diagnostics.note_final(W[-1], time, dt)
     return Trajectory(
@@ -130,4 +135,4 @@ def simulate(
 def _progress(total: int, enabled: bool):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, disable=not enabled, unit="rec", desc="simulating", leave=False)
+    return tqdm(total=total, disable=not enabled, unit="rec", desc="compiling the kernel", leave=False)

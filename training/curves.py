@@ -1,7 +1,8 @@
 """Learning curves of training runs, from their TensorBoard logs.
 
-    python -m lagav_env.training.curves runs/circle8_tank runs/circle8_setpoint runs/circle8_unshielded \
-        --out docs/learning_curves.png
+    python -m lagav_env.training.curves runs/circle8_tank runs/circle8_setpoint runs/circle8_unshielded
+
+writes ``out/learning_curves.png`` (``--out`` for another file; its folder is created).
 
 One line per run (labelled by its folder name) in three panels against agent-steps: the mean
 episode return per agent (``rollout/ep_rew_mean``), the share of episodes that ended with every
@@ -16,6 +17,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from lagav_env._cli_checks import Parser, UsageError, integer, out_file, plain, require
+from lagav_env._cli_checks import run as run_cli
 
 #: (TensorBoard tag, panel title) of each panel.
 PANELS = (
@@ -69,16 +73,25 @@ def plot_runs(runs: list[Path], out: Path, smooth: int = 5) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m lagav_env.training.curves", description=__doc__.split("\n")[0]
+    parser = Parser(prog="python -m lagav_env.training.curves", description=plain(__doc__.split("\n")[0]))
+    parser.add_argument("runs", nargs="+", type=Path, help="run folders (the --out of lagav train)")
+    parser.add_argument(
+        "--out", type=Path, default=Path("out/learning_curves.png"), help="image (out/learning_curves.png)"
     )
-    parser.add_argument("runs", nargs="+", type=Path, help="run folders (the --out of training.train)")
-    parser.add_argument("--out", type=Path, default=Path("docs/learning_curves.png"))
-    parser.add_argument("--smooth", type=int, default=5, help="moving average over this many rollouts")
+    parser.add_argument(
+        "--smooth", type=integer(1), default=5, help="moving average over this many rollouts (default 5)"
+    )
     args = parser.parse_args(argv)
+    return run_cli(parser.prog, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
     missing = [str(r) for r in args.runs if not r.is_dir()]
     if missing:
-        parser.error(f"not a run folder: {', '.join(missing)}")
+        raise UsageError(f"not a run folder: {', '.join(missing)}")
+    out_file(args.out, (".png", ".pdf", ".svg"))
+    require("render", "matplotlib", needs="the curves need")
+    require("train", "tensorboard", needs="reading the runs' logs needs")
     print(f"wrote {plot_runs(args.runs, args.out, args.smooth)}")
     return 0
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shlex
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -49,6 +50,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+from lagav_env._cli_checks import Interrupted, Parser, out_folder, plain, run
 
 from .callbacks import (
     STATE_FILE,
@@ -239,7 +242,7 @@ def train(
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lagav train", description=__doc__.split("\n")[0])
+    parser = Parser(prog="lagav train", description=plain(__doc__.split("\n")[0]))
     parser.add_argument("config", nargs="?", help="TOML configuration (or a run's config.json)")
     parser.add_argument(
         "--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -259,22 +262,26 @@ def main(argv: list[str] | None = None) -> int:
     if args.config is None and not (args.resume and args.out):
         parser.error("give CONFIG, or --resume --out DIR to continue a run with its saved configuration")
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
+    return run(parser.prog, lambda: _run(args, out))
+
+
+def _run(args: argparse.Namespace, out: Path) -> int:
+    """``lagav train`` once parsed: the configuration and ``out`` checked, then :func:`train`."""
+    out_folder(out)
+    config = load(args.config if args.config is not None else out / CONFIG_FILE)
+    for assignment in args.set:
+        config = apply_set(config, assignment)
     try:
-        config = load(args.config if args.config is not None else out / CONFIG_FILE)
-        for assignment in args.set:
-            config = apply_set(config, assignment)
         train(config, out, resume=args.resume, quiet=args.quiet)
-    except ConfigError as err:
-        print(f"{parser.prog}: error: {err}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
+        again = f"lagav train --out {shlex.quote(str(out))} --resume"
         last = latest_checkpoint(out)
-        print(
-            f"{parser.prog}: interrupted; "
-            + (f"--resume continues from {last}" if last else "no checkpoint was written yet"),
-            file=sys.stderr,
-        )
-        return 130
+        if not (out / CONFIG_FILE).exists():
+            raise Interrupted(f"nothing was written to {out}") from None
+        if last is None:
+            raise Interrupted(f"no checkpoint was written yet; {again} starts the run again") from None
+        steps = json.loads((last / STATE_FILE).read_text())["timesteps"]
+        raise Interrupted(f"kept the checkpoint {last} ({steps} timesteps); continue with: {again}") from None
     return 0
 
 

@@ -27,8 +27,8 @@ def swarm(**kw):
         ({"r": 7.0}, "R must exceed the avoidance radius r"),
         ({"h": 3.9}, r"h must lie in \[r, R\)"),
         ({"h": 6.0}, r"h must lie in \[r, R\)"),
-        ({"r": 0.0}, "r must be positive"),
-        ({"R": math.nan}, "R must be finite"),
+        ({"r": 0.0}, r"r must be a finite number > 0"),
+        ({"R": math.nan}, "R must be a finite number, got nan"),
         ({"n": 1}, "n must be an integer >= 2"),
         ({"packing": "tight"}, "packing must be 'valid' or 'paper'"),
         ({"agents": ()}, "at least one AgentParams"),
@@ -42,19 +42,19 @@ def test_swarm_rejects(kw, message):
 @pytest.mark.parametrize(
     ("kw", "message"),
     [
-        ({"mu": 0.0}, "mu must be positive"),
-        ({"mu": -1.0}, "mu must be positive"),
-        ({"kappa": math.inf}, "kappa must be finite"),
-        ({"alpha": 0.0}, "alpha must be positive"),
-        ({"beta": -1.0}, "beta must be positive"),
-        ({"b": 0.0}, "b must be positive"),
+        ({"mu": 0.0}, r"mu must be a finite number > 0"),
+        ({"mu": -1.0}, r"mu must be a finite number > 0"),
+        ({"kappa": math.inf}, "kappa must be a finite number > 0, got inf"),
+        ({"alpha": 0.0}, r"alpha must be a finite number > 0"),
+        ({"beta": -1.0}, r"beta must be a finite number > 0"),
+        ({"b": 0.0}, r"b must be a finite number > 0"),
         ({"a": -0.1}, r"a must be >= 0"),
         ({"eps_setpoint": 1.0}, r"eps_setpoint must lie in \(0, 1\)"),
-        ({"delta": 0.0}, "delta must be positive"),
-        ({"lead": 0.0}, "lead must be positive"),
+        ({"delta": 0.0}, r"delta must be a finite number > 0"),
+        ({"lead": 0.0}, r"lead must be a finite number > 0"),
         ({"turn": 120.0}, r"turn must lie in \[0, 90\] degrees"),
         ({"keep_right": 1.5}, r"keep_right must lie in \[0, 1\]"),
-        ({"keep_right": math.nan}, "keep_right must be finite"),
+        ({"keep_right": math.nan}, r"keep_right must lie in \[0, 1\], got nan"),
     ],
 )
 def test_agent_rejects(kw, message):
@@ -105,5 +105,5 @@ def test_scenario_rejects_bad_states():
 
 def test_table_i_overrides_are_checked():
     assert paper.table_i(beta=0.5).agents[3].beta == 0.5
-    with pytest.raises(ValueError, match="beta must be positive"):
+    with pytest.raises(ValueError, match=r"beta must be a finite number > 0"):
         paper.table_i(beta=-1.0)
