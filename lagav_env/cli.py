@@ -170,7 +170,7 @@ def _override(text: str) -> tuple[str, object]:
 def _video(args: argparse.Namespace) -> int:
     from lagav_env.baselines.evaluate import start_episode
     from lagav_env.baselines.registry import check_policy_name, require_policy
-    from lagav_env.render import VIDEO_SUFFIXES, write_video
+    from lagav_env.render import VIDEO_SUFFIXES, record_episode
 
     out = out_file(args.out, VIDEO_SUFFIXES)
     require("render", needs="lagav video needs")
@@ -186,22 +186,18 @@ def _video(args: argparse.Namespace) -> int:
     require_policy(args.policy)
     env = lagav_env.parallel_env(args.scenario, render_mode="rgb_array", **dict(args.set))
     policy, obs, _ = start_episode(env, args.policy, args.seed)
-    frames = [env.render()]
-    step = 0
-    while env.agents and (args.steps is None or step < args.steps):
-        obs, _, _, _, _ = env.step(policy(obs))
-        step += 1
-        if step % args.every == 0:
-            frames.append(env.render())
-    path = write_video(frames, out, fps=args.fps)
-    env.close()
-    print(f"wrote {path}: {len(frames)} frames of {step} steps ({step * env.dt:g} s)")
+    try:
+        path, steps, collisions = record_episode(env, policy, obs, out, args.every, args.steps, args.fps)
+    finally:
+        env.close()
+    print(f"wrote {path}: {steps} steps ({steps * env.dt:g} s); {collisions} collision agent-steps")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     from lagav_env.baselines import evaluate
     from lagav_env.baselines.registry import MODEL_PREFIX, POLICIES
+    from lagav_env.render import DEFAULT_EVERY
     from lagav_env.scenarios import PRESETS
 
     parser = Parser(prog="lagav", description=plain(__doc__))
@@ -249,7 +245,12 @@ def build_parser() -> argparse.ArgumentParser:
     vid.add_argument(
         "--steps", type=integer(1), default=None, help="stop after this many steps (default: episode end)"
     )
-    vid.add_argument("--every", type=integer(1), default=2, help="keep every k-th frame (default 2)")
+    vid.add_argument(
+        "--every",
+        type=integer(1),
+        default=DEFAULT_EVERY,
+        help=f"keep every k-th frame (default {DEFAULT_EVERY})",
+    )
     vid.add_argument("--fps", type=integer(1), default=20, help="frames per second (default 20)")
     vid.add_argument(
         "--set", type=_override, action="append", default=[], metavar="KEY=VALUE",

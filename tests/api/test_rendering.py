@@ -84,3 +84,30 @@ def test_human_mode_without_display_warns_once_and_keeps_running():
             assert env.render() is None
     assert len([w for w in record if "needs a display" in str(w.message)]) == 1
     env.close()
+
+
+def test_each_of_twelve_agents_has_its_own_colour_on_the_frame():
+    from lagav_env.render import agent_palette
+
+    env = lagav_env.parallel_env("circle", N=12, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert_frame(frame, (512, 512, 3))
+    pixels = frame.reshape(-1, 3).astype(int)
+    palette = np.rint(agent_palette(12) * 255).astype(int)
+    for i, colour in enumerate(palette):
+        count = int(np.sum(np.all(np.abs(pixels - colour) <= 2, axis=1)))
+        assert count >= 20, f"agent {i + 1}'s colour {colour.tolist()} is not on the frame"
+    env.close()
+
+
+def test_frames_carry_the_time_in_the_header():
+    env = lagav_env.parallel_env("circle", N=4, render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    for _ in range(5):
+        env.step({a: np.zeros(env.n, dtype=np.float32) for a in env.agents})
+    later = env.render()
+    rows = np.flatnonzero(np.any(first != later, axis=(1, 2)))
+    assert rows.size and rows.min() < 0.1 * first.shape[0], "the time stamp above the view must change"
+    env.close()

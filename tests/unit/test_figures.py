@@ -197,3 +197,172 @@ def test_headless_without_pyplot(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert_png(tmp_path / "f.png")
     assert_png(tmp_path / "d.png")
+
+
+# ---------------------------------------------------------------------- what a reader sees
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """The Figure objects the plot functions save, in order."""
+    from lagav_env import figures
+
+    saved = []
+    real_save = figures._save
+
+    def keep(fig, path):
+        saved.append(fig)
+        return real_save(fig, path)
+
+    monkeypatch.setattr(figures, "_save", keep)
+    return saved
+
+
+def panels_of(fig) -> list:
+    """The trajectory panels of a fig3, in order (their titles start with a letter in brackets)."""
+    return [ax for ax in fig.axes if ax.get_title()[:1] == "("]
+
+
+def boxes_overlap(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def test_fig3_labels_every_agent_in_every_panel_without_overlaps(run60, drawn, tmp_path):
+    windows = (0.0, 20.0, 40.0, 60.0)
+    plot_fig3(run60, R_AVOID, tmp_path / "f.png", windows=windows)
+    fig = drawn[-1]
+    panels = panels_of(fig)
+    assert len(panels) == len(windows)
+    renderer = fig.canvas.get_renderer()
+    for ax in panels:
+        texts = [t for t in ax.texts if t.get_visible()]
+        assert sorted(t.get_text() for t in texts) == sorted(str(i + 1) for i in range(12)), ax.get_title()
+        boxes = [t.get_window_extent(renderer) for t in texts]
+        overlaps = sum(boxes_overlap(a, b) for k, a in enumerate(boxes) for b in boxes[k + 1 :])
+        assert overlaps == 0, f"{overlaps} labels overlap in {ax.get_title()}"
+        inside = ax.bbox
+        assert all(
+            inside.x0 <= b.x0 and b.x1 <= inside.x1 and inside.y0 <= b.y0 and b.y1 <= inside.y1 for b in boxes
+        )
+
+
+def test_fig3_label_sits_next_to_where_its_trail_ends(run60, drawn, tmp_path):
+    plot_fig3(run60, R_AVOID, tmp_path / "f.png", windows=(0.0, 30.0))
+    ax = panels_of(drawn[-1])[1]
+    k = int(np.argmin(np.abs(run60.t - 30.0)))
+    for text in ax.texts:
+        i = int(text.get_text()) - 1
+        gap = np.linalg.norm(np.array(text.get_position()) - run60.q[k, i, :2])
+        assert gap < 3.5 * R_AVOID, f"label {i + 1} is {gap:.1f} m from its agent"
+
+
+def test_fig3_has_a_legend_for_colours_and_marks(run60, drawn, tmp_path):
+    plot_fig3(run60, R_AVOID, tmp_path / "f.png")
+    legends = [ax.get_legend() for ax in drawn[-1].axes if ax.get_legend() is not None]
+    assert len(legends) == 1
+    entries = [t.get_text() for t in legends[0].get_texts()]
+    assert any("odd agents 1, 3, ..., 11" in e for e in entries)
+    assert any("even agents 2, 4, ..., 12" in e for e in entries)
+    for mark in ("start", "r/2 = 2 m", "goal", "number"):
+        assert any(mark in e for e in entries), (mark, entries)
+    colours = {
+        tuple(h.get_color()) if not isinstance(h.get_color(), str) else h.get_color()
+        for h in legends[0].legend_handles[:2]
+    }
+    assert colours == {"#8b0000", "#006400"}
+
+
+@pytest.mark.parametrize("lim", [None, 30.0, 5.0])
+def test_fig3_axes_hold_every_trail_point(lim, drawn, tmp_path):
+    traj = fake_trajectory(T=41, N=6)
+    traj.q[20:30, 2] += np.array([60.0, -45.0])  # one agent strays far in one window only
+    plot_fig3(traj, 2.0, tmp_path / "f.png", windows=(0.0, 20.0, 40.0), lim=lim)
+    panels = panels_of(drawn[-1])
+    limits = {(ax.get_xlim(), ax.get_ylim()) for ax in panels}
+    assert len(limits) == 1, "all panels share one frame"
+    (x0, x1), (y0, y1) = limits.pop()
+    pts = traj.q.reshape(-1, 2)
+    assert np.all((pts[:, 0] - 1.0 >= x0) & (pts[:, 0] + 1.0 <= x1))
+    assert np.all((pts[:, 1] - 1.0 >= y0) & (pts[:, 1] + 1.0 <= y1))
+    for ax in panels:
+        assert ax.get_aspect() == 1.0
+        for line in ax.lines:
+            xs, ys = line.get_data()
+            assert np.all((xs >= x0) & (xs <= x1) & (ys >= y0) & (ys <= y1))
+    if lim == 30.0:
+        assert x0 <= -30 and x1 >= 30 and y0 <= -30 and y1 >= 30
+    if lim is None:  # fitted: no wider than the data plus a modest margin
+        assert x1 - x0 < (np.ptp(pts[:, 0]) + 2.0) * 1.4
+
+
+def test_fig3_multi_line_note_sits_below_the_panels(run60, drawn, tmp_path):
+    note = (
+        "the paper: agents 8, 10, 11, 12 home by 400 s\nthis run: 3/12 by 400 s\n  why: eq. (17) fails\n"
+        + "x" * 150
+    )
+    img = assert_png(plot_fig3(run60, R_AVOID, tmp_path / "f.png", note=note))
+    fig = drawn[-1]
+    renderer = fig.canvas.get_renderer()
+    boxes = [t for ax in fig.axes for t in ax.texts if "the paper:" in t.get_text()]
+    assert len(boxes) == 1
+    text = boxes[0]
+    assert text.get_text().count("\n") >= 4, "lines are kept and the long one wrapped"
+    assert "  why: eq. (17) fails" in text.get_text().splitlines()
+    assert text.get_fontfamily()[0] == "monospace"
+    box = text.get_window_extent(renderer)
+    for ax in panels_of(fig):
+        assert box.y1 < ax.get_window_extent(renderer).y0, "the note must be below every panel"
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width
+    assert img.shape[0] > img.shape[1]
+
+
+def test_diagnostics_shows_distance_to_goal_and_v0(run60, drawn, tmp_path):
+    params = paper.table_i()
+    plot_diagnostics(run60, params.r, params.column("mu"), tmp_path / "d.png", barrier=1.75)
+    fig = drawn[-1]
+    goal_axes = [ax for ax in fig.axes if "q_i^*" in ax.get_ylabel()]
+    assert len(goal_axes) == 1
+    ax = goal_axes[0]
+    curves = [line for line in ax.lines if line.get_label()[:1].isdigit()]
+    assert len(curves) == 12
+    assert any(np.allclose(line.get_ydata(), 0.5) for line in ax.lines), "the arrival tolerance line"
+    dist = np.linalg.norm(run60.q - run60.goals, axis=-1)
+    assert np.allclose(
+        curves[0].get_ydata(), np.maximum(dist[:, 0], 0.1) if ax.get_yscale() == "log" else dist[:, 0]
+    )
+
+    v_axes = [ax for ax in fig.axes if ax.get_ylabel().startswith("V")]
+    assert len(v_axes) == 1
+    ax = v_axes[0]
+    marks = [line for line in ax.lines if line.get_marker() == "D"]
+    assert len(marks) == 1
+    assert marks[0].get_xdata()[0] == run60.t[0] and marks[0].get_ydata()[0] == pytest.approx(run60.V[0])
+    notes = [t.get_text() for t in ax.texts]
+    assert any(f"V(0) = {run60.V[0]:.5g}" in n for n in notes), notes
+    assert any("margin" in n for n in notes)
+    assert any(np.allclose(line.get_ydata(), 1.75) for line in ax.lines), "the barrier line"
+    # kept from before: the pair distance against r, the control ratio against its cap
+    assert any(np.allclose(line.get_ydata(), params.r) for line in fig.axes[0].lines)
+    assert any(np.allclose(line.get_ydata(), 1.0) for line in fig.axes[-1].lines)
+
+
+def test_diagnostics_long_runs_get_a_readable_time_axis(drawn, tmp_path):
+    traj = fake_trajectory(T=201, N=3, t_end=20_000.0)
+    plot_diagnostics(traj, 2.0, np.ones(3), tmp_path / "d.png")
+    assert drawn[-1].axes[-1].get_xscale() == "symlog"
+    plot_diagnostics(traj, 2.0, np.ones(3), tmp_path / "d.png", time_scale="linear")
+    assert drawn[-1].axes[-1].get_xscale() == "linear"
+    with pytest.raises(ValueError, match="time_scale"):
+        plot_diagnostics(traj, 2.0, np.ones(3), tmp_path / "d.png", time_scale="log")
+    with pytest.raises(ValueError, match="tolerance"):
+        plot_diagnostics(traj, 2.0, np.ones(3), tmp_path / "d.png", tolerance=0.0)
+
+
+def test_diagnostics_marks_w0_with_the_banks(drawn, tmp_path):
+    traj = fake_trajectory(T=41, N=3)
+    traj.W = traj.V + np.linspace(0.0, 0.5, traj.t.size)
+    traj.W[0] += 0.25
+    plot_diagnostics(traj, 2.0, np.ones(3), tmp_path / "d.png")
+    ax = next(ax for ax in drawn[-1].axes if ax.get_ylabel().startswith("V"))
+    assert any("W = V + banks" in line.get_label() for line in ax.lines)
+    assert any("W(0) = " in t.get_text() for t in ax.texts)

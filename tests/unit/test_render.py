@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -53,9 +54,10 @@ def test_frame_is_rgb_uint8_of_the_requested_size(size: int) -> None:
     assert img.flags.c_contiguous and img.flags.writeable
 
 
-def test_frame_is_not_blank_and_draws_each_agent_where_it_is() -> None:
+@pytest.mark.parametrize("axes", [True, False])
+def test_frame_is_not_blank_and_draws_each_agent_where_it_is(axes: bool) -> None:
     q, goals = ring(12)
-    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS)
+    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, axes=axes, labels=False)
     img = ren.frame(q, goals, t=12.3)
     assert img.std() > 10.0
     assert np.all(img[0, -1] == 255) and np.all(img[-1, 0] == 255), "background must be white"
@@ -64,11 +66,11 @@ def test_frame_is_not_blank_and_draws_each_agent_where_it_is() -> None:
         centre = window(img, px[i], half=1)
         assert np.all(centre.min(axis=1) < 230), f"agent {i} is not drawn at its position"
     # the disk has radius r/2: just inside it is ink, just outside (away from everything) is white
-    scale = ren.size / (BOUNDS[1] - BOUNDS[0])
-    lone = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, trail=0).frame(
-        np.array([[0.0, 0.0]]), np.array([[0.0, 0.0]])
-    )
-    row = col = ren.size / 2
+    lone_ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, trail=0, axes=axes, labels=False)
+    lone = lone_ren.frame(np.array([[1.0, 1.0]]), np.array([[1.0, 1.0]]))
+    row, col = lone_ren.to_pixel(np.array([1.0, 1.0]))
+    scale = lone_ren.to_pixel(np.array([2.0, 1.0]))[1] - col  # pixels per metre
+    assert scale == pytest.approx(lone_ren.to_pixel(np.array([1.0, 0.0]))[0] - row), "a metre is square"
     inside = lone[int(row), int(col + 0.8 * R_AVOID / 2 * scale)]
     outside = lone[int(row), int(col + 1.3 * R_AVOID / 2 * scale)]
     assert inside.min() < 230 and outside.min() > 240
@@ -85,7 +87,7 @@ def test_different_positions_give_different_frames_and_equal_ones_equal() -> Non
 
 
 def test_trails_accumulate_and_reset_clears_them() -> None:
-    ren = SwarmRenderer(R_SENSE / 3, R_AVOID / 4, 2, bounds=(-10, 10, -10, 10), trail=50)
+    ren = SwarmRenderer(R_SENSE / 3, R_AVOID / 4, 2, bounds=(-10, 10, -10, 10), trail=50, axes=False)
     goal = np.array([[8.0, -8.0]])
     ys = np.linspace(-8.0, 0.0, 17)
     for y in ys:
@@ -112,10 +114,12 @@ def test_trail_keeps_only_the_last_positions() -> None:
 
 def test_collided_agents_are_red() -> None:
     q, goals = ring(8)
-    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS)
+    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, labels=False)
     px = ren.to_pixel(q)
     calm = ren.frame(q, goals)
-    assert not is_red(calm.reshape(-1, 3)).any(), "the default palette must leave red to collisions"
+    top, left, bottom, right = ren.view_pixels
+    view = calm[top:bottom, left:right].reshape(-1, 3)
+    assert not is_red(view).any(), "the default palette must leave red to collisions"
     collided = np.zeros(8, dtype=bool)
     collided[[2, 5]] = True
     img = ren.frame(q, goals, collided=collided)
@@ -190,7 +194,7 @@ def test_the_number_of_agents_may_change() -> None:
 
 
 def test_custom_colours_are_cycled() -> None:
-    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, colors=["#0000ff"], trail=0)
+    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, colors=["#0000ff"], trail=0, labels=False)
     q, goals = ring(3)
     img = ren.frame(q, goals)
     for rc in ren.to_pixel(q):
@@ -363,3 +367,212 @@ def test_show_with_a_non_interactive_backend_raises_a_clear_error() -> None:
     proc = run_python(code, clean_env(DISPLAY=":12345", MPLBACKEND="Agg"))
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "ok"
+
+
+# ---------------------------------------------------------------------- what a reader sees
+
+
+def disk_colour(img: np.ndarray, ren: SwarmRenderer, q: np.ndarray) -> np.ndarray:
+    """The colour of each agent's disk, sampled half-way between its centre and its rim (left)."""
+    px = ren.to_pixel(q)
+    rho = (ren.to_pixel(np.array([R_AVOID / 2, 0.0]))[1] - ren.to_pixel(np.zeros(2))[1]) / 2
+    return np.array([img[round(r), round(c - rho)] for r, c in px], dtype=int)
+
+
+def test_twelve_agents_get_twelve_distinct_colours() -> None:
+    q, goals = ring(12)
+    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, trail=0)
+    colours = disk_colour(ren.frame(q, goals), ren, q)
+    diff = np.abs(colours[:, None, :] - colours[None, :, :]).max(axis=-1)
+    np.fill_diagonal(diff, 255)
+    assert diff.min() >= 30, f"two agents look alike: {colours.tolist()}"
+
+
+def test_palette_is_distinct_for_24_agents_and_works_for_many() -> None:
+    pal24 = render.agent_palette(24)
+    assert pal24.shape == (24, 3) and np.all((pal24 >= 0) & (pal24 <= 1))
+    diff = np.abs(pal24[:, None] - pal24[None]).max(axis=-1) + np.eye(24)
+    assert diff.min() > 0.15, "the 24 default colours must be tellable apart"
+    pal = render.agent_palette(150)
+    assert pal.shape == (150, 3) and np.array_equal(pal[:24], pal24)
+    assert np.all(np.abs(np.diff(pal, axis=0)).max(axis=-1) > 0.1), "neighbours must differ"
+    for colour in pal:  # none is the red of a collision
+        assert not (colour[0] > 0.8 and colour[1] < 0.25 and colour[2] < 0.25), colour
+    assert render.agent_palette(0).shape == (0, 3)
+    ren = SwarmRenderer(R_SENSE, R_AVOID, 2)
+    rng = np.random.default_rng(5)
+    img = ren.frame(rng.uniform(-60, 60, (120, 2)), rng.uniform(-60, 60, (120, 2)), t=0.0)
+    assert img.shape == (512, 512, 3)
+
+
+def test_axes_with_ticks_in_metres_surround_the_view() -> None:
+    q, goals = ring(6)
+    deco = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS)
+    bare = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, axes=False)
+    assert deco.decorated and not bare.decorated
+    assert not SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, size=128).decorated
+    assert bare.view_pixels == (0, 0, 512, 512)
+    top, left, bottom, right = deco.view_pixels
+    assert bottom - top == right - left >= 0.75 * 512, "the view must stay square and large"
+    assert top > 0 and left > 0 and bottom < 512
+    img = deco.frame(q, goals, t=3.0)
+    # tick labels and the axis titles are ink below and left of the view
+    assert (img[bottom + 2 :, left:right].min(axis=-1) < 128).sum() > 50
+    assert (img[top:bottom, : left - 2].min(axis=-1) < 128).sum() > 50
+    ax = deco._ax
+    assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+    ticks = ax.get_xticks()
+    assert len(ticks[(ticks >= BOUNDS[0]) & (ticks <= BOUNDS[1])]) >= 4
+    # the corners of the view are where to_pixel says: the frame of the axes is drawn there
+    corner = deco.to_pixel(np.array([BOUNDS[0], BOUNDS[2]]))
+    assert corner == pytest.approx([bottom, left], abs=1.0)
+
+
+def test_time_stamp_changes_only_in_the_header() -> None:
+    q, goals = ring(5)
+    a = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, trail=0)
+    b = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, trail=0)
+    one, two = a.frame(q, goals, t=1.0), b.frame(q, goals, t=12.3)
+    changed = np.flatnonzero(np.any(one != two, axis=(1, 2)))
+    assert changed.size > 0, "the time stamp must be drawn"
+    assert changed.max() < a.view_pixels[0], "the time stamp belongs above the view"
+    none = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, trail=0).frame(q, goals)
+    assert not np.array_equal(none[: a.view_pixels[0]], one[: a.view_pixels[0]])
+
+
+@pytest.mark.parametrize(("N", "labelled"), [(3, True), (24, True), (25, False)])
+def test_small_swarms_are_numbered(N: int, labelled: bool) -> None:
+    q, goals = ring(N, radius=25.0)
+    bounds = (-40.0, 40.0, -40.0, 40.0)
+    auto = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=bounds, trail=0)
+    plain = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=bounds, trail=0, labels=False)
+    a, b = auto.frame(q, goals), plain.frame(q, goals)
+    px = auto.to_pixel(q)
+    marked = [not np.array_equal(window(a, p, half=2), window(b, p, half=2)) for p in px]
+    assert all(marked) if labelled else not any(marked)
+    forced = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=bounds, trail=0, labels=True).frame(q, goals)
+    assert not np.array_equal(forced, b)
+
+
+def test_labels_move_beside_disks_too_small_to_hold_them() -> None:
+    q, goals = ring(4, radius=200.0)
+    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, trail=0, labels=True)
+    plain = SwarmRenderer(R_SENSE, R_AVOID, 2, trail=0, labels=False)
+    a, b = ren.frame(q, goals), plain.frame(q, goals)
+    assert not ren._labels_inside
+    assert not np.array_equal(a, b)
+    for p in ren.to_pixel(q):  # the disk itself is left alone
+        assert np.array_equal(window(a, p, half=1), window(b, p, half=1))
+
+
+def test_rendering_is_fast() -> None:
+    q, goals = ring(12)
+    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS)
+    ren.frame(q, goals, t=0.0)
+    start = time.perf_counter()
+    for k in range(10):
+        ren.frame(q * (1 - 0.01 * k), goals, t=0.1 * k)
+    assert (time.perf_counter() - start) / 10 < 0.25, "a frame of 12 agents must take well under 0.25 s"
+
+
+# ---------------------------------------------------------------------- videos
+
+
+def episode(count: int, size: int = 128, N: int = 6) -> list[np.ndarray]:
+    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, size=size)
+    q, goals = ring(N)
+    return [ren.frame(q * (1 - k / count) + goals * (k / count), goals, t=0.5 * k) for k in range(count)]
+
+
+def test_write_video_stays_small(tmp_path) -> None:
+    frames = episode(30, size=256)
+    out = write_video(frames, tmp_path / "small.gif", progress=False)
+    raw = sum(f.nbytes for f in frames)
+    assert out.stat().st_size < 400_000 and out.stat().st_size < raw / 10
+    from PIL import Image
+
+    with Image.open(out) as gif:
+        assert gif.n_frames == len(frames)
+        assert len(gif.getpalette()) // 3 <= render.GIF_COLORS + 1
+
+
+def test_write_video_keeps_the_collision_red(tmp_path) -> None:
+    iio = pytest.importorskip("imageio.v3")
+    q, goals = ring(5)
+    ren = SwarmRenderer(R_SENSE, R_AVOID, 2, bounds=BOUNDS, size=256, labels=False)
+    frames = [ren.frame(q + 0.2 * k, goals) for k in range(12)]  # the palette's sample sees no red
+    hit = np.zeros(5, dtype=bool)
+    hit[1] = True
+    frames.append(ren.frame(q + 3.0, goals, collided=hit))
+    back = iio.imread(write_video(frames, tmp_path / "hit.gif", progress=False), index=None)
+    assert is_red(window(back[-1, ..., :3], ren.to_pixel(q[1] + 3.0))).all()
+
+
+def test_write_video_progress_bar_can_be_disabled(tmp_path, capsys) -> None:
+    frames = episode(4, size=64)
+    write_video(frames, tmp_path / "quiet.gif", progress=False)
+    assert capsys.readouterr().err == ""
+    write_video(iter(frames), tmp_path / "loud.gif", progress=True, total=len(frames))
+    assert "loud.gif" in capsys.readouterr().err
+
+
+def test_a_bad_frame_late_in_a_generator_leaves_no_file(tmp_path) -> None:
+    def frames():
+        yield from episode(3, size=64)
+        yield np.zeros((8, 8, 3), dtype=np.uint8)
+
+    for name in ("late.gif", "late.mp4"):
+        try:
+            with pytest.raises(ValueError, match="same shape"):
+                write_video(frames(), tmp_path / name, progress=False)
+        except ImportError:  # .mp4 without imageio-ffmpeg
+            continue
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_video_rejects_bad_colours(tmp_path) -> None:
+    with pytest.raises(ValueError, match="colors"):
+        write_video(episode(2, size=64), tmp_path / "x.gif", colors=300)
+
+
+def test_episode_frames_renders_as_the_episode_runs() -> None:
+    import lagav_env
+
+    env = lagav_env.parallel_env("circle", N=4, render_mode="rgb_array", max_cycles=7)
+    obs, _ = env.reset(seed=0)
+    steps = []
+    frames = render.episode_frames(
+        env,
+        lambda o: {a: np.zeros(env.n, dtype=np.float32) for a in o},
+        obs,
+        every=3,
+        on_step=lambda step, *_: steps.append(step),
+    )
+    first = next(frames)
+    assert steps == [], "the first frame is the reset state"
+    rest = list(frames)
+    assert steps == list(range(1, 8))
+    assert len(rest) == 3  # after steps 3 and 6, and the final state after step 7
+    assert all(f.shape == first.shape for f in rest)
+    env.close()
+
+
+def test_record_episode_writes_the_episode_it_counts(tmp_path):
+    """record_episode runs the policy to the step limit, renders as it goes and counts collisions."""
+    import lagav_env
+    from lagav_env.render import record_episode
+
+    iio = pytest.importorskip("imageio.v3")
+
+    env = lagav_env.parallel_env("circle", N=3, render_mode="rgb_array")
+    obs, _ = env.reset(seed=0)
+
+    def still(observations):
+        return {a: np.zeros(env.n, dtype=np.float32) for a in observations}
+
+    path, steps, collisions = record_episode(
+        env, still, obs, tmp_path / "e.gif", every=2, steps=5, progress=False
+    )
+    assert (steps, collisions) == (5, 0)
+    frames = iio.imread(path, index=None)
+    assert 1 <= len(frames) <= 4  # the first, steps 2 and 4, the last (identical frames merge)
