@@ -76,11 +76,11 @@ class ORCAPolicy(Baseline):
         try:
             import pyrvo
         except ImportError as err:
-            raise ImportError("ORCAPolicy needs pyrvo, the RVO2 bindings: pip install pyrvo") from err
+            raise ImportError("ORCAPolicy needs pyrvo, the RVO2 bindings: pip install \"lagav_env[baselines]\"") from err
         params = env.scenario.params
         for name, value in (("max_speed", max_speed), ("slow_time", slow_time)):
             if not value > 0:
-                raise ValueError(f"{name} must be positive, got {value!r}")
+                raise ValueError(f"{name} must be a number > 0, got {value!r}")
         for name, value in (("margin", margin), ("perturb", perturb)):
             if not value >= 0:
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
@@ -89,7 +89,7 @@ class ORCAPolicy(Baseline):
         self.perturb = float(perturb)
         self.time_horizon = 2.0 * params.R / max_speed if time_horizon is None else float(time_horizon)
         if not self.time_horizon > 0:
-            raise ValueError(f"time_horizon must be positive (s), got {time_horizon!r}")
+            raise ValueError(f"time_horizon must be a number > 0 (s), got {time_horizon!r}")
         self.radius = (1.0 + margin) * params.r / 2.0
         self.gain = np.array([a.vehicle.lam_lo for a in params.agents]) / env.dt
         # One simulator for all agents and steps: agent 0 is the one deciding, 1..K its neighbour

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from lagav_env import paper
-from lagav_env.control.design import certify, size_alpha
+from lagav_env.control.design import barrier, certify, size_alpha
 from lagav_env.params import Packing, SetpointRule
 from lagav_env.rollout import Trajectory, simulate
 from lagav_env.scenario import Scenario
@@ -307,5 +307,12 @@ def reproduce(
         from lagav_env import figures as fig
 
         fig.plot_fig3(traj, scenario.params.r, out / "fig3.png", note=note)
-        fig.plot_diagnostics(traj, scenario.params.r, scenario.params.column("mu"), out / "diagnostics.png")
+        fig.plot_diagnostics(
+            traj,
+            scenario.params.r,
+            scenario.params.column("mu"),
+            out / "diagnostics.png",
+            barrier=barrier(scenario.params),
+            tolerance=ARRIVAL_TOLERANCE,
+        )
     return summary
