@@ -76,7 +76,9 @@ class ORCAPolicy(Baseline):
         try:
             import pyrvo
         except ImportError as err:
-            raise ImportError("ORCAPolicy needs pyrvo, the RVO2 bindings: pip install \"lagav_env[baselines]\"") from err
+            raise ImportError(
+                'ORCAPolicy needs pyrvo, the RVO2 bindings: pip install "lagav_env[baselines]"'
+            ) from err
         params = env.scenario.params
         for name, value in (("max_speed", max_speed), ("slow_time", slow_time)):
             if not value > 0:
