@@ -51,7 +51,8 @@ class AnalyticPolicy(Baseline):
 
     What it outputs depends on the environment's ``shield_mode``:
 
-    * ``None`` (plain env): the whole law ``u = u^o + u^a - kappa q'`` of eq. (3).
+    * ``None`` (plain env) and ``"cbf"``: the whole law ``u = u^o + u^a - kappa q'`` of eq. (3) (the
+      CBF filter then changes it as little as its barrier constraints require).
     * ``"tank"``, ``"additive"``: the objective force ``u^o`` of eq. (8) only, with its own
       set-point progression; the shield adds the avoidance and the damping.
     * ``"setpoint"``: the waypoint at the goal (offset ``q*_i - q_i``, moved to the shield's range
@@ -121,7 +122,7 @@ class AnalyticPolicy(Baseline):
             ]
         )
         self._last = (speed**2, escape, ua)
-        return to_action(self.env, force=u if self.env.shield_mode is None else uo)
+        return to_action(self.env, force=u if self.env.shield_mode in (None, "cbf") else uo)
 
     def _advance_setpoints(
         self, goal: np.ndarray, vel: np.ndarray, speed_sq: np.ndarray, escape: np.ndarray, push: np.ndarray

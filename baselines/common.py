@@ -9,6 +9,9 @@ What an action ``a_i`` (norm-saturated to ``||a_i|| <= 1``) means in each ``env.
 * ``"tank"``, ``"additive"``: the objective force only, ``env.force_scale[i] * a_i`` newtons
   (the objective's budget ``mubar_i beta_i`` for the tank, ``mu_i`` for the additive filter); the
   shield adds the avoidance and the damping.
+* ``"cbf"``: the whole desired force ``u^L_i = env.force_scale[i] * a_i`` newtons (``mu_i``), as
+  on the plain environment; the shield applies the nearest force its CBF-QP allows and adds
+  nothing (no avoidance term, no damping), so a policy gives here what it would give unshielded.
 * ``"setpoint"``: a waypoint ``q_i + env.waypoint_range * a_i``; the paper's law drives the
   agent toward it.
 """
@@ -99,7 +102,8 @@ def to_action(env: Any, force: np.ndarray | None = None, waypoint: np.ndarray | 
     env
         Plain or shielded environment; its ``shield_mode`` says what an action means.
     force : (N, n) array, optional
-        Desired force in newtons (in ``"tank"`` / ``"additive"`` mode: the objective force), for
+        Desired force in newtons (in ``"tank"`` / ``"additive"`` mode: the objective force; in
+        ``"cbf"`` mode the whole force, before the QP), for
         the force modes: ``a = sat(force, force_limit) / force_scale``, so a force beyond the
         budget ``env.force_limit`` keeps its direction at the full budget.
     waypoint : (N, n) array, optional

@@ -22,6 +22,13 @@ tank       an objective force ``u^L_i = mubar_i      the tank certificate:
            tank can pay for over the step
 additive   a force ``u^L_i = mu_i a_i``;             NONE: it bounds the force, not the energy
            ``clip_mu(u^L + u^a - kappa q')``         that brings agents together. For comparison.
+cbf        a force ``u^L_i = mu_i a_i``; the applied NOT CERTIFIED: the pairwise barriers of Wang,
+           force is the CBF-QP's ``argmin ||u -   Ames and Egerstedt (2017) keep every pair
+           u^L||`` s.t. the pairwise barrier rows of  more than r apart only while every QP is
+           the neighbours within R and ``||u|| <=  feasible (and ``h_ij >= 0`` when j comes
+           mu``, or maximum braking                  within R); feasibility under ``||u|| <= mu``
+           ``-mu v/||v||`` (not past rest) when it   is not guaranteed, so infeasible QPs are
+           is infeasible; double integrators only    counted. The field's standard, for comparison
 ========== ========================================= ============================================
 
 Actions are norm-saturated into the unit ball (the direction is kept). The proof sketches are in
@@ -40,8 +47,10 @@ What the shield cannot prove it says: on every reset it evaluates its mode's cer
 the actual initial state (:func:`lagav_env.control.design.certify` for ``setpoint``,
 :func:`~lagav_env.control.design.tank_certificate` for ``tank``), with ``mubar`` from the valid
 packing bound. ``strict=True`` raises with the failing conditions; otherwise it warns once and
-reports ``info[agent]["certified"] = False``. ``additive`` is never certified (and refuses
-``strict=True``).
+reports ``info[agent]["certified"] = False``. ``additive`` and ``cbf`` are never certified (and
+refuse ``strict=True``); ``cbf``'s ``certificate`` is a :class:`ConditionalGuarantee` that says
+so and reports the smallest initial barrier value. The CBF-QP's formulation, the exact small-QP
+routine and the fallback are in :mod:`lagav_env.control.cbf`.
 
 Observations gain, at the end of the base layout: ``setpoint`` (n,), ``q^o_i - q_i``, and under
 the banked set-point rule ``bank`` (1,), the bank's fill ``B_i / capacity_i``, in set-point mode;
@@ -54,7 +63,12 @@ set-point back from its target, which is its normal operation; the tank scaled a
 since), ``w_increase`` (the largest ``W(t) - W(0)`` so far in the episode, ``W = V + banks`` of
 eq. (18) for the set-point shield: the discrete error the margin must cover),
 ``w_step_increase`` (the largest one-step increase) and ``tank`` (tank mode) or ``bank``
-(set-point mode, banked rule), the level.
+(set-point mode, banked rule), the level. ``cbf`` tracks no energy, so it reports no
+``w_increase``/``w_step_increase``; its ``shield_active`` means the QP moved ``u^L`` (a barrier row
+or the ball bound) or was infeasible, ``shield_delta`` is ``||u - u^L|| / mu`` (the fallback's
+included), and it adds ``cbf_infeasible`` (the number of this environment step's kernel steps in
+which the agent's QP was infeasible, or a neighbour was already within r, so that it braked
+instead) and ``cbf_infeasible_total`` (the same, summed over the episode so far).
 """
 
 from __future__ import annotations
@@ -62,19 +76,23 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils import BaseParallelWrapper
 
+from lagav_env.control.cbf import DEFAULT_GAMMA, cbf_forces, qp_scratch
 from lagav_env.control.design import Certificate, certify, size_tanks, tank_certificate, tank_sizes
 from lagav_env.env import LagavParallelEnv
 from lagav_env.sensing import ObservationLayout
 from lagav_env.sim import (
+    CBF_INFEASIBLE,
     MAX_DV,
     MAX_EXCESS,
     MODE_ADDITIVE,
+    MODE_CBF,
     MODE_LAW,
     MODE_TANK,
     SHIELD_ACTIVE,
@@ -87,7 +105,11 @@ SHIELD_MODES = {
     "setpoint": "policy picks waypoints; the paper's law and its set-point rule do the rest (Prop. 4.3)",
     "tank": "policy picks the objective force; energy tanks keep W non-increasing (tank certificate)",
     "additive": "clip(u^L + u^a - kappa q'): NO guarantee, for comparison only",
+    "cbf": "policy picks the force; a per-agent CBF-QP (Wang, Ames, Egerstedt 2017) filters it: NOT "
+    "certified, safe only while every QP is feasible (infeasible QPs are counted); for comparison",
 }
+#: What the ``cbf`` shield's report says first: its guarantee is conditional.
+CBF_CAVEAT = "CBF: safe only while every QP is feasible; feasibility under ||u|| <= mu is not guaranteed"
 #: Default share of the damping's dissipation that refills a tank (rho, docs/design.md#tank-sizing).
 #: With 1, W is constant in continuous time (still W(t) <= W(0)): a tank gets back what the damping takes
 #: from the motion it paid for, so agents can travel any distance on a fixed budget; below 1 every
@@ -102,6 +124,55 @@ class CertificateWarning(UserWarning):
     """The shield's certificate does not hold for an initial state: the episode runs unproved."""
 
 
+@dataclass(frozen=True)
+class ConditionalGuarantee:
+    """The ``cbf`` shield's account of an initial state: no certificate, a condition.
+
+    The pairwise barriers ``h_ij`` stay non-negative, so no pair comes within r, in continuous
+    time, provided every agent's QP is feasible at every instant and ``h_ij >= 0`` whenever a
+    neighbour enters the sensing radius; nothing bounds the force needed under ``||u|| <= mu``, so
+    nothing can be certified at a reset. ``min_barrier`` is the smallest ``h_ij(0)`` over the
+    pairs within R (``inf``: none; ``-inf``: a pair already within r).
+    """
+
+    min_barrier: float
+    gamma: float
+    name: str = "CBF-QP (Wang, Ames, Egerstedt 2017)"
+
+    @property
+    def collision_free(self) -> bool:
+        """Never proved: feasibility of the QPs is not guaranteed."""
+        return False
+
+    @property
+    def failed_premises(self) -> tuple[str, ...]:
+        return ("every QP feasible (not guaranteed under ||u|| <= mu)",)
+
+    def as_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "min_barrier": self.min_barrier,
+            "gamma": self.gamma,
+            "collision_free": False,
+            "failed_premises": list(self.failed_premises),
+        }
+
+    def report(self) -> str:
+        """A short human-readable account."""
+        return "\n".join(
+            [
+                CBF_CAVEAT,
+                f"h_ij(0) >= 0 for every pair within R ? {self.min_barrier >= 0} "
+                f"(smallest h_ij(0) = {self.min_barrier:.4g} m/s; gamma = {self.gamma:g})",
+                f"verdict: NOT certified by {self.name}",
+            ]
+        )
+
+
+#: The options that only one shield mode takes (the others take every option of :func:`shield`).
+MODE_ONLY_OPTIONS = {"waypoint_range": "setpoint", "tank_size": "tank", "cbf_gamma": "cbf"}
+
+
 class ShieldedEnv(BaseParallelWrapper):
     """A :class:`~lagav_env.env.LagavParallelEnv` whose actions pass through a shield (see module)."""
 
@@ -114,6 +185,7 @@ class ShieldedEnv(BaseParallelWrapper):
         tank_size: float | np.ndarray | None = None,
         margin: float = DEFAULT_MARGIN,
         refill: float = DEFAULT_REFILL,
+        cbf_gamma: float | None = None,
     ):
         if not isinstance(env, LagavParallelEnv):
             raise TypeError(
@@ -133,14 +205,19 @@ class ShieldedEnv(BaseParallelWrapper):
             raise ValueError(
                 "the additive shield has no guarantee, so strict=True cannot hold; use 'setpoint' or 'tank'"
             )
+        if mode == "cbf" and strict:
+            raise ValueError(
+                f"the cbf shield has no certificate ({CBF_CAVEAT}), so strict=True cannot hold; use "
+                "'setpoint' or 'tank'"
+            )
         if not (isinstance(margin, (int, float)) and 0 < margin < 1):
             raise ValueError(
                 f"margin must lie in (0, 1): it covers the discrete increase of W, got {margin!r}"
             )
-        if mode != "setpoint" and waypoint_range is not None:
-            raise ValueError("waypoint_range applies to the 'setpoint' shield only")
-        if mode != "tank" and tank_size is not None:
-            raise ValueError("tank_size applies to the 'tank' shield only")
+        given = {"waypoint_range": waypoint_range, "tank_size": tank_size, "cbf_gamma": cbf_gamma}
+        for option, only in MODE_ONLY_OPTIONS.items():
+            if mode != only and given[option] is not None:
+                raise ValueError(f"{option} applies to the {only!r} shield only")
         super().__init__(env)
         self.shield_mode = mode
         self.strict = bool(strict)
@@ -153,24 +230,31 @@ class ShieldedEnv(BaseParallelWrapper):
                 "waypoint_range", params.R if waypoint_range is None else waypoint_range
             )
         self._tank_size = None if tank_size is None else tank_sizes(params, tank_size)
-        kernel_mode = {"setpoint": MODE_LAW, "tank": MODE_TANK, "additive": MODE_ADDITIVE}[mode]
-        self._cfg = kernel_config(params, env.method, kernel_mode, self.refill)
+        modes = {"setpoint": MODE_LAW, "tank": MODE_TANK, "additive": MODE_ADDITIVE, "cbf": MODE_CBF}
+        #: The gain of the CBF-QP's class-K function ``gamma h^3`` (cbf only, else None).
+        self.cbf_gamma = None
+        if mode == "cbf":
+            self.cbf_gamma = _positive("cbf_gamma", DEFAULT_GAMMA if cbf_gamma is None else cbf_gamma)
+        gamma = DEFAULT_GAMMA if self.cbf_gamma is None else self.cbf_gamma
+        self._cfg = kernel_config(params, env.method, modes[mode], self.refill, gamma)
         #: Newtons per unit of action, per agent, in the force modes (None for setpoint); the
         #: actions are norm-saturated to the unit ball, so this is also the largest force asked for.
         self.force_scale = {
             "setpoint": None,
             "tank": params.mubar * params.column("beta"),
             "additive": params.column("mu"),
+            "cbf": params.column("mu"),
         }[mode]
         self.force_limit = self.force_scale
         self.banked = mode == "setpoint" and params.setpoint == "banked"
         setpoint_fields = (("setpoint", (env.n,)),) + ((("bank", (1,)),) if self.banked else ())
-        extra = {"setpoint": setpoint_fields, "tank": (("tank", (1,)),), "additive": ()}[mode]
+        extra = {"setpoint": setpoint_fields, "tank": (("tank", (1,)),), "additive": (), "cbf": ()}[mode]
         self.layout = ObservationLayout(env.layout.fields + extra)
         self._obs_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
         self._warned = False
-        self.certificate: Certificate | None = None
+        self.certificate: Certificate | ConditionalGuarantee | None = None
         self.tank_cap = np.zeros(params.N)
+        self._infeasible_total = np.zeros(params.N, dtype=np.int64)
 
     # -- the API ----------------------------------------------------------------------------------
 
@@ -207,8 +291,11 @@ class ShieldedEnv(BaseParallelWrapper):
             env._state.store[:] = self.tank_cap
             env._state.store_cap[:] = self.tank_cap
             self.certificate = tank_certificate(scenario, self.tank_cap)
+        elif self.shield_mode == "cbf":
+            self.certificate = ConditionalGuarantee(self._initial_barrier(), self.cbf_gamma)
+        self._infeasible_total[:] = 0
         self.certified = self.certificate is not None and self.certificate.collision_free
-        if self.shield_mode != "additive" and not self.certified:
+        if self.shield_mode in ("setpoint", "tank") and not self.certified:
             self._report_uncertified(
                 f"the certificate does not hold for this initial state (failed: "
                 f"{', '.join(self.certificate.failed_premises) or 'the barrier inequality'}; W(0) = "
@@ -239,6 +326,12 @@ class ShieldedEnv(BaseParallelWrapper):
             info["shield_active"] = bool(window[i, SHIELD_ACTIVE] > 0)
             info["shield_delta"] = float(window[i, SHIELD_DELTA])
             info["certified"] = self.certified
+            if self.shield_mode == "cbf":  # no energy to report; the QPs that failed instead
+                count = int(window[i, CBF_INFEASIBLE])
+                self._infeasible_total[i] += count
+                info["cbf_infeasible"] = count
+                info["cbf_infeasible_total"] = int(self._infeasible_total[i])
+                continue
             info["w_increase"] = float(diag[MAX_EXCESS])
             info["w_step_increase"] = float(diag[MAX_DV])
             if self.shield_mode == "tank":
@@ -248,6 +341,18 @@ class ShieldedEnv(BaseParallelWrapper):
         return self._observe(observations), rewards, terminations, truncations, infos
 
     # -- internals ----------------------------------------------------------------------------------
+
+    def _initial_barrier(self) -> float:
+        """The smallest ``h_ij`` over the pairs within R at the current state (the CBF-QP's own)."""
+        state, params = self.env._state, self.env.scenario.params
+        N, n = state.q.shape
+        keep, sub, work = qp_scratch(N)
+        ag, status, forces = params.kernel, np.empty(N, dtype=np.int64), np.empty((N, n))
+        h_min = cbf_forces(
+            state.q, state.v, np.zeros((N, n)), ag.mu, ag.vp[:, 0], params.R, params.r, self.cbf_gamma, 1.0,
+            forces, status, np.empty((N, n)), np.empty(N), keep, sub, work, np.empty(n), np.empty(n),
+        )  # fmt: skip
+        return float(h_min)
 
     def _size_tanks(self, scenario) -> np.ndarray:
         if self._tank_size is not None:
@@ -270,7 +375,7 @@ class ShieldedEnv(BaseParallelWrapper):
 
     def _observe(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         env = self.env
-        if self.shield_mode == "additive":
+        if self.shield_mode in ("additive", "cbf"):
             return observations
         state = env._state
         fill = np.divide(state.store, state.store_cap, out=np.zeros(env.N), where=state.store_cap > 0)[
@@ -291,9 +396,11 @@ def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **op
 
     Options: ``waypoint_range`` (m, setpoint; default R), ``tank_size`` (one number or N, tank;
     default sized at every reset by :func:`~lagav_env.control.design.size_tanks` with ``margin``),
-    ``margin`` (default 0.1), ``refill`` (tank; the share of damping that refills, default 1).
+    ``margin`` (default 0.1), ``refill`` (tank; the share of damping that refills, default 1),
+    ``cbf_gamma`` (cbf; the gain of the class-K function in ``h' >= -gamma h^3``, s/m^2; default
+    1e-3, see :data:`lagav_env.control.cbf.DEFAULT_GAMMA`; the reference's value is 1).
     """
-    allowed = {"waypoint_range", "tank_size", "margin", "refill"}
+    allowed = {"waypoint_range", "tank_size", "margin", "refill", "cbf_gamma"}
     unknown = sorted(set(options) - allowed)
     if unknown:
         raise ValueError(f"unknown shield option(s) {unknown}; allowed: {sorted(allowed)}")

@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from lagav_env.control.cbf import DEFAULT_GAMMA, INFEASIBLE, cbf_forces, qp_scratch
 from lagav_env.control.law import avoidance_sum, control_law
 from lagav_env.control.objective import objective_scale, objective_value
 from lagav_env.control.setpoint import (
@@ -58,7 +59,7 @@ from lagav_env.control.setpoint import (
     setpoint_step,
 )
 from lagav_env.params import SwarmParams
-from lagav_env.vehicles import acceleration, kinetic_energy, mass_times
+from lagav_env.vehicles import DOUBLE_INTEGRATOR, acceleration, kinetic_energy, mass_times
 
 #: Default step (s); docs/results.md#step-size-study has the convergence figures behind it.
 DEFAULT_DT = 0.01
@@ -72,16 +73,22 @@ METHODS = {
 DEFAULT_METHOD = "imex"
 
 #: Swarm-wide settings the kernel reads: the radii, the law's switches (``banked``: the banked
-#: set-point rule instead of eq. (6)), the ``mode`` (one of :data:`MODES`) and ``refill``, the share
-#: of an agent's dissipation that refills its energy store (tank or bank).
-KernelConfig = namedtuple("KernelConfig", "R h r deadlock_escape implicit_objective banked mode refill")
+#: set-point rule instead of eq. (6)), the ``mode`` (one of :data:`MODES`), ``refill``, the share
+#: of an agent's dissipation that refills its energy store (tank or bank), and ``cbf_gamma``, the
+#: gain of the class-K function of the CBF-QP filter (:mod:`lagav_env.control.cbf`).
+KernelConfig = namedtuple(
+    "KernelConfig",
+    "R h r deadlock_escape implicit_objective banked mode refill cbf_gamma",
+    defaults=(DEFAULT_GAMMA,),
+)
 #: Where each agent's force comes from (see :func:`advance`).
-MODE_LAW, MODE_FORCE, MODE_TANK, MODE_ADDITIVE = range(4)
+MODE_LAW, MODE_FORCE, MODE_TANK, MODE_ADDITIVE, MODE_CBF = range(5)
 MODES = {
     MODE_LAW: "the law (3) toward the goals (the paper; the set-point shield)",
     MODE_FORCE: "the external force",
     MODE_TANK: "external objective force + avoidance + damping, paid from energy tanks",
     MODE_ADDITIVE: "external force + avoidance + damping, clipped (no guarantee)",
+    MODE_CBF: "external force filtered by the CBF-QP (safe only while every QP is feasible)",
 }
 
 
@@ -129,7 +136,8 @@ def implicit_objective(kind, vp, q, v, qo, i, u, uo, mubar, alpha, beta, dt, acc
 # Slots of the run-level accumulator ``diag`` that :func:`advance` carries across calls.
 MIN_DIST, MIN_DIST_T, V_LAST, MAX_DV, MAX_DV_T, W_START, MAX_EXCESS = range(7)
 # Columns of the per-call, per-agent ``window``.
-NEAREST, MAX_RATIO, MAX_CLOSE, SHIELD_ACTIVE, SHIELD_DELTA = range(5)
+NEAREST, MAX_RATIO, MAX_CLOSE, SHIELD_ACTIVE, SHIELD_DELTA, CBF_INFEASIBLE = range(6)
+WINDOW_COLUMNS = 6
 
 
 @njit(cache=True)
@@ -231,20 +239,26 @@ def advance(
       (:func:`_swarm_energy`).
     * ``MODE_ADDITIVE``: ``u = u_ext + u^a - kappa q'`` (then the actuator limit): no guarantee;
       ``W`` is tracked with empty tanks, for comparison.
+    * ``MODE_CBF``: ``u`` is the CBF-QP's force (:func:`lagav_env.control.cbf.cbf_forces`, double
+      integrators only): the nearest force to ``u^L = u_ext`` with ``||u|| <= mu`` that keeps
+      ``h_ij' >= -gamma h_ij^3`` for every neighbour within R, or maximum braking when no force
+      does; no avoidance term, no damping, no energy tracked. Every agent's QP is solved from the
+      step's starting state before any agent moves.
 
     Accumulators, updated in place: ``diag`` (7,) for the whole run, slots ``MIN_DIST, MIN_DIST_T``
     (smallest pair distance and its time), ``V_LAST`` (the energy at the start of the last step,
     NaN before the first), ``MAX_DV, MAX_DV_T`` (largest one-step increase of the energy and the
     time it started), ``W_START`` (the first energy evaluated) and ``MAX_EXCESS`` (the largest
     energy above it: what a certificate's margin must cover); ``counts`` (N, 2) adds saturated
-    steps and deadlock-escape steps; ``window`` (N, 5) keeps, per agent, over the states the call
+    steps and deadlock-escape steps; ``window`` (N, 6) keeps, per agent, over the states the call
     moves through (every step's end, ``t0 < t <= t0 + n dt``), its smallest distance to another
     agent (``NEAREST``) and the most agents inside its avoidance region at once (``MAX_CLOSE``),
     and over its steps its largest ``||u_i|| / mu_i`` before the actuator limit (``MAX_RATIO``),
     whether the shield overrode the policy (``SHIELD_ACTIVE``: the tank scaled a non-zero ``u^L``
-    back, the additive filter's avoidance term acted or its clip bound, or eq. (6) held the
-    set-point back) and by how much at most
-    (``SHIELD_DELTA``: ``(1 - s) ||u^L|| / mu``; ``||u - u_ext|| / mu``; metres held back); the caller
+    back, the additive filter's avoidance term acted or its clip bound, the CBF-QP moved ``u^L``
+    or was infeasible, or eq. (6) held the set-point back) and by how much at most
+    (``SHIELD_DELTA``: ``(1 - s) ||u^L|| / mu``; ``||u - u_ext|| / mu`` (additive, cbf); metres held
+    back), and the number of its steps whose CBF-QP was infeasible (``CBF_INFEASIBLE``); the caller
     resets it. The distances of the state the call starts from are not counted (see
     :meth:`Diagnostics.note_state` for a run's initial state).
     """
@@ -266,6 +280,13 @@ def advance(
     law = mode == MODE_LAW
     banked = law and cfg.banked
     shielded_force = mode == MODE_TANK or mode == MODE_ADDITIVE
+    cbf = mode == MODE_CBF
+    rows = N if cbf else 0  # the CBF-QP's scratch: rows, statuses and forces of the whole swarm
+    qp_keep, qp_sub, qp_work = qp_scratch(rows)
+    qp_G = np.empty((rows, n))
+    qp_c = np.empty(rows)
+    qp_status = np.empty(rows, dtype=np.int64)
+    u_cbf = np.empty((rows, n))
     own = np.empty(N)  # banked: agent i's own part of V (eq. 18), V^o_i + q_i'^T M_i q_i' / (2 mubar_i)
     if banked:
         for i in range(N):
@@ -278,6 +299,11 @@ def advance(
             pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)
             if shielded_force:
                 _note_energy(_swarm_energy(q, v, store, ag, pair_sum), t, dt, diag)
+            elif cbf:  # every agent's QP from the step's starting state
+                cbf_forces(
+                    q, v, u_ext, ag.mu, ag.vp[:, 0], cfg.R, cfg.r, cfg.cbf_gamma, dt, u_cbf, qp_status,
+                    qp_G, qp_c, qp_keep, qp_sub, qp_work, acc, g,
+                )  # fmt: skip
         if step > 0:  # the call's first state closed the previous call (or is the run's start)
             _note_distances(nearest, close, t, diag, window)
         tau = t + dt - t0
@@ -332,10 +358,22 @@ def advance(
                 else:
                     for k in range(n):
                         ui[k] += uL[k]
+            elif cbf:
+                for k in range(n):
+                    ui[k] = u_cbf[i, k]
+                    g[k] = ui[k] - u_ext[i, k]
+                delta = _norm(g) / ag.mu[i]
+                if qp_status[i] == INFEASIBLE:
+                    window[i, CBF_INFEASIBLE] += 1.0
+                if delta > 0.0 or qp_status[i] == INFEASIBLE:
+                    window[i, SHIELD_ACTIVE] = 1.0
+                window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], delta)
             else:
                 for k in range(n):
                     ui[k] = u_ext[i, k]
             ratio = _norm(ui) / ag.mu[i]
+            if cbf:
+                ratio = min(ratio, 1.0)  # the QP keeps ||u|| <= mu: above only by rounding
             window[i, MAX_RATIO] = max(window[i, MAX_RATIO], ratio)
             if ratio > 1.0:
                 for k in range(n):
@@ -504,7 +542,7 @@ class Diagnostics:
         self.diag = np.array([np.inf, 0.0, np.nan, 0.0, 0.0, np.nan, 0.0])
         self.counts = np.zeros((self.N, 2), dtype=np.int64)
         self.ratio_max = np.zeros(self.N)
-        self.window = np.empty((self.N, 5))
+        self.window = np.empty((self.N, WINDOW_COLUMNS))
         self.reset_window()
 
     def note_state(self, nearest: np.ndarray, t: float) -> None:
@@ -515,7 +553,7 @@ class Diagnostics:
 
     def reset_window(self) -> None:
         self.window[:, NEAREST] = np.inf
-        self.window[:, [MAX_RATIO, MAX_CLOSE, SHIELD_ACTIVE, SHIELD_DELTA]] = 0.0
+        self.window[:, [MAX_RATIO, MAX_CLOSE, SHIELD_ACTIVE, SHIELD_DELTA, CBF_INFEASIBLE]] = 0.0
 
     def close_window(self) -> tuple[float, np.ndarray]:
         """Fold the last call's window into the run and return ``(min pair distance, max ratios)``."""
@@ -561,11 +599,16 @@ class Diagnostics:
 
 
 def kernel_config(
-    params: SwarmParams, method: str = DEFAULT_METHOD, mode: int = MODE_LAW, refill: float = 1.0
+    params: SwarmParams,
+    method: str = DEFAULT_METHOD,
+    mode: int = MODE_LAW,
+    refill: float = 1.0,
+    cbf_gamma: float = DEFAULT_GAMMA,
 ) -> KernelConfig:
     """The kernel's settings for ``params``, integration ``method`` (:data:`METHODS`), ``mode``
-    (:data:`MODES`) and ``refill`` in [0, 1], the share of its own dissipation that refills an
-    agent's tank (tank shield) or bank (banked set-point rule)."""
+    (:data:`MODES`), ``refill`` in [0, 1], the share of its own dissipation that refills an
+    agent's tank (tank shield) or bank (banked set-point rule), and ``cbf_gamma`` > 0, the gain of
+    the CBF-QP's class-K function ``gamma h^3`` (``MODE_CBF``)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
     if mode not in MODES:
@@ -574,9 +617,21 @@ def kernel_config(
         raise ValueError(
             f"refill must lie in [0, 1] (the share of dissipation that refills a store), got {refill!r}"
         )
+    if isinstance(cbf_gamma, bool) or not (
+        isinstance(cbf_gamma, (int, float)) and math.isfinite(cbf_gamma) and cbf_gamma > 0
+    ):
+        raise ValueError(f"cbf_gamma must be a finite number > 0, got {cbf_gamma!r}")
+    if mode == MODE_CBF and any(a.vehicle.kind != DOUBLE_INTEGRATOR for a in params.agents):
+        raise ValueError(
+            "the CBF-QP filter (Wang, Ames, Egerstedt 2017) is derived for double integrators with "
+            "bounded acceleration; this swarm has other vehicles (e.g. the terrain vehicle, whose "
+            "Coriolis term leaves no uniform braking bound)"
+        )
     R, h, r = float(params.R), float(params.h), float(params.r)
     banked = params.setpoint == "banked"
-    return KernelConfig(R, h, r, bool(params.deadlock_escape), method == "imex", banked, mode, float(refill))
+    return KernelConfig(
+        R, h, r, bool(params.deadlock_escape), method == "imex", banked, mode, float(refill), float(cbf_gamma)
+    )
 
 
 def run_steps(

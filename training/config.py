@@ -34,7 +34,7 @@ else:  # the same parser, from PyPI
 #: The configuration's free tables: passed on as keyword arguments, checked by their receiver.
 TABLES = ("env.overrides", "env.shield_options")
 VIEWS = ("parallel", "centralized")
-SHIELDS = ("none", "setpoint", "tank", "additive")
+SHIELDS = ("none", "setpoint", "tank", "additive", "cbf")
 ACTIVATIONS = ("tanh", "relu")
 LR_SCHEDULES = ("constant", "linear")
 

@@ -23,7 +23,7 @@ from lagav_env.baselines.common import full_toward
 from lagav_env.control.law import local_law
 from lagav_env.shield import CertificateWarning
 
-MODES = (None, "setpoint", "tank", "additive")
+MODES = (None, "setpoint", "tank", "additive", "cbf")
 
 
 def make_env(scenario="circle", mode=None, **kwargs):
