@@ -23,6 +23,12 @@ max requested u/mu          largest ``||u||/mu`` the policy requested before the
                             the force the shield asked for; the episodes' ``max_control_ratio``);
                             the applied force never exceeds mu
 shield rate                 share of agent-steps with ``shield_active`` ("—" without a shield)
+intervention                mean over agent-steps of ``shield_delta``, the size of the shield's
+                            override (its unit depends on the mode, see :mod:`lagav_env.shield`)
+infeasible QP rate          cbf only: share of agent-kernel-steps whose QP was infeasible (the
+                            filter braked instead; its guarantee lapses there)
+unannounced collision       cbf only: collision agent-steps before any QP of their episode was
+agent-steps                 infeasible (the filter's honest claim is that there are none)
 max W increase              largest ``w_increase`` (shields only): the discrete error of W
 certified                   share of episodes whose reset reported ``certified`` (shields only)
 note                        why a combination was skipped (ORCA in 3-D, analytic on moving goals),
@@ -52,7 +58,7 @@ from lagav_env._cli_checks import Interrupted, Parser, integer, out_folder, plai
 from lagav_env._cli_checks import run as run_cli
 from lagav_env.baselines.common import Unsupported, read_observations
 from lagav_env.baselines.registry import POLICIES, check_policy_name, make_policy, require_policy
-from lagav_env.shield import SHIELD_MODES, CertificateWarning
+from lagav_env.shield import MODE_ONLY_OPTIONS, SHIELD_MODES, CertificateWarning
 
 #: ``--shield`` values; "none" is the plain environment.
 SHIELDS = ("none", *SHIELD_MODES)
@@ -72,6 +78,9 @@ COLUMNS = (
     ("control_effort", "control effort (s)"),
     ("max_requested_ratio", "max requested u/mu"),
     ("shield_rate", "shield rate"),
+    ("intervention", "intervention"),
+    ("infeasible_rate", "infeasible QP rate"),
+    ("silent_collisions", "unannounced collision agent-steps"),
     ("max_w_increase", "max W increase"),
     ("certified", "certified"),
     ("note", "note"),
@@ -93,19 +102,25 @@ class Episode:
     seed: int
     overrides: tuple[tuple[str, Any], ...] = ()
     max_cycles: int | None = None
+    shield_options: tuple[tuple[str, Any], ...] = ()
 
 
 def make_env(
-    scenario: str, shield: str, overrides: Mapping[str, Any] | Iterable = (), max_cycles: int | None = None
+    scenario: str,
+    shield: str,
+    overrides: Mapping[str, Any] | Iterable = (),
+    max_cycles: int | None = None,
+    shield_options: Mapping[str, Any] | Iterable = (),
 ):
-    """The environment of a row: preset ``scenario`` with ``overrides``, wrapped in ``shield``."""
+    """The environment of a row: preset ``scenario`` with ``overrides``, wrapped in ``shield`` with
+    ``shield_options`` (:func:`lagav_env.shield`'s keyword options)."""
     import lagav_env
 
     options = dict(overrides)
     if max_cycles is not None:
         options["max_cycles"] = max_cycles
     env = lagav_env.parallel_env(scenario, **options)
-    return env if shield == "none" else lagav_env.shield(env, shield)
+    return env if shield == "none" else lagav_env.shield(env, shield, **dict(shield_options))
 
 
 def start_episode(env: Any, policy: str, seed: int) -> tuple[Any, dict, dict]:
@@ -129,13 +144,14 @@ def run_episode(task: Episode) -> dict[str, Any]:
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CertificateWarning)  # recorded as "certified" instead
-        env = make_env(task.scenario, task.shield, task.overrides, task.max_cycles)
+        env = make_env(task.scenario, task.shield, task.overrides, task.max_cycles, task.shield_options)
         policy, observations, infos = start_episode(env, task.policy, task.seed)
     certified = [i["certified"] for i in infos.values() if "certified" in i]
     N = len(env.possible_agents)
     effort = np.zeros(N)
     collided = False
-    collision_agent_steps = shield_steps = 0
+    collision_agent_steps = shield_steps = infeasible = silent = 0
+    delta = 0.0
     min_distance, max_ratio, w_increase = math.inf, 0.0, None
     terminations: dict[str, bool] = {}
     while env.agents:
@@ -149,6 +165,9 @@ def run_episode(task: Episode) -> dict[str, Any]:
         effort += ratio**2 * env.dt
         max_ratio = max(max_ratio, float(ratio.max()))
         shield_steps += sum(bool(i.get("shield_active", False)) for i in per_agent)
+        delta += sum(i.get("shield_delta", 0.0) for i in per_agent)
+        infeasible += sum(i.get("cbf_infeasible", 0) for i in per_agent)
+        silent += hits if infeasible == 0 else 0  # a collision no infeasible QP announced
         if "w_increase" in per_agent[0]:
             w_increase = max(i["w_increase"] for i in per_agent)
     success = bool(terminations) and all(terminations.values()) and all(i["arrived"] for i in per_agent)
@@ -166,7 +185,11 @@ def run_episode(task: Episode) -> dict[str, Any]:
         "control_effort": float(effort.mean()),
         "max_control_ratio": max_ratio,
         "shield_active_steps": int(shield_steps) if task.shield != "none" else None,
+        "shield_delta_sum": float(delta) if task.shield != "none" else None,
+        "infeasible_kernel_steps": int(infeasible) if task.shield == "cbf" else None,
+        "silent_collision_agent_steps": int(silent) if task.shield == "cbf" else None,
         "agent_steps": env.num_steps * N,
+        "substeps": env.unwrapped.substeps,
         "w_increase": w_increase,
         "certified": all(certified) if certified else None,
     }
@@ -204,7 +227,13 @@ def aggregate(row: Row) -> dict[str, Any]:
         max_requested_ratio=max(e["max_control_ratio"] for e in eps),
     )
     if row.shield != "none":
-        out["shield_rate"] = sum(e["shield_active_steps"] for e in eps) / sum(e["agent_steps"] for e in eps)
+        agent_steps = sum(e["agent_steps"] for e in eps)
+        out["shield_rate"] = sum(e["shield_active_steps"] for e in eps) / agent_steps
+        out["intervention"] = sum(e["shield_delta_sum"] for e in eps) / agent_steps
+    if row.shield == "cbf":
+        kernel_steps = sum(e["agent_steps"] * e["substeps"] for e in eps)
+        out["infeasible_rate"] = sum(e["infeasible_kernel_steps"] for e in eps) / kernel_steps
+        out["silent_collisions"] = sum(e["silent_collision_agent_steps"] for e in eps)
     w = [e["w_increase"] for e in eps if e["w_increase"] is not None]
     out["max_w_increase"] = max(w) if w else None
     cert = [e["certified"] for e in eps if e["certified"] is not None]
@@ -339,9 +368,11 @@ def evaluate(
     max_cycles: int | None = None,
     workers: int = 1,
     progress: bool = True,
+    shield_options: Mapping[str, Any] | None = None,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The table rows of every (scenario, shield, policy), in that nesting order, and the metrics
-    of every episode (:func:`run_episode`) behind them.
+    of every episode (:func:`run_episode`) behind them. ``shield_options`` go to every shield that
+    accepts them (:func:`lagav_env.shield`; e.g. ``cbf_gamma`` to ``cbf`` only).
 
     A combination whose policy raises :class:`~lagav_env.baselines.common.Unsupported` for its
     environment is skipped, with the reason in ``note``.
@@ -352,12 +383,14 @@ def evaluate(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     settings = tuple(sorted((overrides or {}).items()))
+    options = dict(shield_options or {})
     rows: list[Row] = []
     tasks: list[Episode] = []
     owners: list[Row] = []
     for scenario in dict.fromkeys(scenarios):
         for shield in dict.fromkeys(shields):
-            env = make_env(scenario, shield, settings, max_cycles)
+            mine = tuple(sorted(_options_for(shield, options).items()))
+            env = make_env(scenario, shield, settings, max_cycles, mine)
             env.close()
             for policy in dict.fromkeys(policies):
                 row = Row(scenario, shield, policy, r=env.scenario.params.r)
@@ -368,7 +401,7 @@ def evaluate(
                     row.note = f"skipped: {err}"
                     continue
                 for k in range(episodes):
-                    tasks.append(Episode(scenario, shield, policy, seed + k, settings, max_cycles))
+                    tasks.append(Episode(scenario, shield, policy, seed + k, settings, max_cycles, mine))
                     owners.append(row)
     results: list[dict[str, Any]] = []
     try:
@@ -376,6 +409,13 @@ def evaluate(
     except KeyboardInterrupt:
         raise PartialEvaluation(_table(rows, owners, results, episodes), results, len(tasks)) from None
     return _table(rows, owners, results, episodes), results
+
+
+def _options_for(shield: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """The part of ``options`` that shield mode ``shield`` takes (a mode's own options go to it only)."""
+    if shield == "none":
+        return {}
+    return {k: v for k, v in options.items() if MODE_ONLY_OPTIONS.get(k, shield) == shield}
 
 
 def _table(rows: list[Row], owners: list[Row], results: list[dict[str, Any]], episodes: int) -> list[dict]:
@@ -439,6 +479,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="scenario override or environment option for every scenario, e.g. --set N=6 (repeatable)",
     )
+    add(
+        "--shield-option",
+        type=_override,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="option of lagav_env.shield for every shield that takes it, e.g. --shield-option cbf_gamma=1 "
+        "(repeatable)",
+    )
     add("--episodes", type=integer(1), default=10, help="episodes per combination (default 10)")
     add("--seed", type=integer(0), default=0, help="episode k uses seed + k (default 0)")
     add("--max-cycles", type=integer(1), default=None, help="episode length in steps (default: the preset's)")
@@ -467,17 +516,18 @@ def run(args: argparse.Namespace) -> int:
     hint = "" if args.policy else "; the default policies include orca: choose others with --policy"
     for name in dict.fromkeys(policies):
         require_policy(name, hint)
-    overrides = dict(args.set)
+    overrides, options = dict(args.set), dict(args.shield_option)
     last = args.seed + args.episodes - 1
     header = (
         f"# lagav evaluate\n\n{args.episodes} episodes per row, seeds {args.seed}..{last}"
         + (f", max_cycles {args.max_cycles}" if args.max_cycles else "")
         + (f", overrides {overrides}" if overrides else "")
+        + (f", shield options {options}" if options else "")
     )
     try:
         rows, episodes = evaluate(
             policies, shields, scenarios, args.episodes, args.seed, overrides, args.max_cycles,
-            args.workers, progress=not args.quiet,
+            args.workers, progress=not args.quiet, shield_options=options,
         )  # fmt: skip
     except PartialEvaluation as stop:
         if not stop.episodes:

@@ -82,7 +82,8 @@ def test_unsupported_combinations_are_skipped_with_the_reason(tmp_path):
     [
         ("--policy", "ppo", r"unknown policy 'ppo'; known: \['adv-centroid', 'adv-nearest', 'adv-random', "
                             r"'analytic', 'naive', 'orca', 'random'\] or model:PATH"),
-        ("--shield", "cbf", r"unknown shield 'cbf'; known: \['none', 'setpoint', 'tank', 'additive'\]"),
+        ("--shield", "ecbf", r"unknown shield 'ecbf'; known: \['none', 'setpoint', 'tank', 'additive', "
+                             r"'cbf'\]"),
         ("--scenario", "maze",
          r"unknown scenario 'maze'; known: \['circle', 'crossing', 'custom', 'formation'"),
     ],
@@ -101,3 +102,17 @@ def test_bad_counts_are_rejected():
         ev.evaluate(["naive"], ["none"], ["circle"], 0)
     with pytest.raises(ValueError, match="workers must be >= 1"):
         ev.evaluate(["naive"], ["none"], ["circle"], 1, workers=0)
+
+
+def test_cbf_rows_report_their_infeasible_qps_and_every_shield_its_intervention():
+    """The CBF filter's guarantee lapses at infeasible QPs: the table must show how often that was."""
+    rows, episodes = ev.evaluate(
+        ["adv-centroid"], ["none", "tank", "cbf"], ["circle"], 1, overrides={"N": 6}, max_cycles=60,
+        progress=False,
+    )  # fmt: skip
+    plain, tank, cbf = rows
+    assert plain["intervention"] is None and plain["infeasible_rate"] is None
+    assert tank["intervention"] > 0 and tank["infeasible_rate"] is None
+    assert cbf["intervention"] > 0 and 0 <= cbf["infeasible_rate"] <= 1
+    ep = episodes[2]
+    assert cbf["infeasible_rate"] == ep["infeasible_kernel_steps"] / (ep["agent_steps"] * ep["substeps"])
