@@ -121,6 +121,27 @@ def plain(text: str) -> str:
     return re.sub(r":\w+:`~?([^`]+)`", r"\1", text).replace("``", "")
 
 
+def add_video_options(parser: argparse.ArgumentParser, default_out: str) -> None:
+    """The options every video command shares: ``--out``, ``--seed``, ``--steps``, ``--every``,
+    ``--fps`` (defaults from :mod:`lagav_env.render`)."""
+    from lagav_env.render import DEFAULT_EVERY
+
+    parser.add_argument(
+        "--out", default=default_out, help="output file, .gif or .mp4 (.mp4 needs imageio-ffmpeg)"
+    )
+    parser.add_argument("--seed", type=integer(0), default=0, help="reset and policy seed (default 0)")
+    parser.add_argument(
+        "--steps", type=integer(1), default=None, help="stop after this many steps (default: episode end)"
+    )
+    parser.add_argument(
+        "--every",
+        type=integer(1),
+        default=DEFAULT_EVERY,
+        help=f"keep every k-th frame (default {DEFAULT_EVERY})",
+    )
+    parser.add_argument("--fps", type=integer(1), default=20, help="frames per second (default 20)")
+
+
 class Parser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose errors are one line (no usage block) and exit 2."""
 

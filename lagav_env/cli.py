@@ -19,7 +19,7 @@ from lagav_env._cli_checks import (
     Interrupted,
     Parser,
     UsageError,
-    integer,
+    add_video_options,
     out_file,
     out_folder,
     plain,
@@ -197,7 +197,6 @@ def _video(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from lagav_env.baselines import evaluate
     from lagav_env.baselines.registry import MODEL_PREFIX, POLICIES
-    from lagav_env.render import DEFAULT_EVERY
     from lagav_env.scenarios import PRESETS
 
     parser = Parser(prog="lagav", description=plain(__doc__))
@@ -238,20 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help=f"one of {', '.join(POLICIES)}, or {MODEL_PREFIX}PATH (default analytic)",
     )
-    vid.add_argument(
-        "--out", default="out/episode.gif", help="output file, .gif or .mp4 (.mp4 needs imageio-ffmpeg)"
-    )
-    vid.add_argument("--seed", type=integer(0), default=0, help="reset and policy seed (default 0)")
-    vid.add_argument(
-        "--steps", type=integer(1), default=None, help="stop after this many steps (default: episode end)"
-    )
-    vid.add_argument(
-        "--every",
-        type=integer(1),
-        default=DEFAULT_EVERY,
-        help=f"keep every k-th frame (default {DEFAULT_EVERY})",
-    )
-    vid.add_argument("--fps", type=integer(1), default=20, help="frames per second (default 20)")
+    add_video_options(vid, "out/episode.gif")
     vid.add_argument(
         "--set", type=_override, action="append", default=[], metavar="KEY=VALUE",
         help="scenario override or environment option, e.g. --set N=8 --set mu=5000 (repeatable)",

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import sys
 
-from lagav_env._cli_checks import Parser, integer, out_file, plain, require, run
-from lagav_env.render import DEFAULT_EVERY, VIDEO_SUFFIXES, record_episode
+from lagav_env._cli_checks import Parser, add_video_options, out_file, plain, require, run
+from lagav_env.render import VIDEO_SUFFIXES, record_episode
 
 from .envs import make_parallel_env
 from .policy import load_policy, saved_spec
@@ -21,18 +21,7 @@ PROG = "python -m lagav_env.training.video"
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog=PROG, description=plain(__doc__.split("\n")[0]))
     parser.add_argument("model", help="run folder or model .zip")
-    parser.add_argument("--out", default="out/policy.gif", help="output file, .gif or .mp4")
-    parser.add_argument("--seed", type=integer(0), default=0, help="reset seed (default 0)")
-    parser.add_argument(
-        "--steps", type=integer(1), default=None, help="stop after this many steps (default: episode end)"
-    )
-    parser.add_argument(
-        "--every",
-        type=integer(1),
-        default=DEFAULT_EVERY,
-        help=f"keep every k-th frame (default {DEFAULT_EVERY})",
-    )
-    parser.add_argument("--fps", type=integer(1), default=20, help="frames per second (default 20)")
+    add_video_options(parser, "out/policy.gif")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
