@@ -3,7 +3,7 @@
     python bench/mutation.py --files lagav_env/control/design.py --max-mutants 5     # smoke, ~1-2 min
     python bench/mutation.py --list                                 # the mutants of the default targets
     python bench/mutation.py --results out/mutation.csv             # all of them (resumable)
-    python bench/mutation.py --results out/mutation.csv --retest-survivors --tests tests/unit
+    python bench/mutation.py --results out/mutation.csv --retest survived --tests tests/unit
     python bench/mutation.py --files lagav_env/control/law.py --max-mutants 30 \
         --late tests/unit/test_setpoint_boundaries.py                # score with and without that file
 
@@ -202,7 +202,9 @@ class Mutant:
         return text
 
     def describe(self) -> str:
-        return f"{self.path}:{self.line}: {self.operator}: {self.original!r} -> {self.replacement!r}"
+        return (
+            f"{self.path}:{self.line}:{self.col}: {self.operator}: {self.original!r} -> {self.replacement!r}"
+        )
 
 
 @dataclass
@@ -375,7 +377,8 @@ def _regions(tree: ast.Module, src: _Source, target: Target) -> list[tuple[int, 
         found = [n for n in ast.walk(node) if isinstance(n, ast.If) and text in ast.unparse(n.test)]
         if not found:
             raise SystemExit(f"{target.path}: no 'if' with {text!r} in its condition inside {name}")
-        regions += [src.span(n) for n in found]
+        # the body of each matching ``if`` (its ``else`` belongs to the other modes)
+        regions += [(src.span(n.body[0])[0], src.span(n.body[-1])[1]) for n in found]
     return regions
 
 
@@ -693,6 +696,7 @@ def run_tests(root: Path, tests: list[str], cache: Path, timeout: float) -> tupl
         return "survived", seconds, ""
     failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", text, re.M)
     detail = failed[0] if failed else text.strip().splitlines()[-1][:200] if text.strip() else ""
+    detail = detail or f"exit code {proc.returncode}, no output"
     return ("killed" if proc.returncode == 1 else "error"), seconds, detail
 
 
@@ -808,7 +812,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, help="seconds per mutant (default: 3 x the cold baseline)")
     parser.add_argument("--jobs", type=int, default=1, help="mutants at a time (default 1)")
     parser.add_argument("--results", type=Path, default=REPO / "out" / "mutation.csv", help="resumable CSV")
-    parser.add_argument("--retest-survivors", action="store_true", help="run again the mutants that survived")
+    parser.add_argument(
+        "--retest",
+        nargs="+",
+        metavar="STATUS",
+        help="run again only the recorded mutants with these statuses (e.g. survived error), nothing new",
+    )
     parser.add_argument("--no-seed-cache", action="store_true", help="every mutant compiles from scratch")
     parser.add_argument("--workdir", type=Path, help="where the copies go (default: a temporary directory)")
     parser.add_argument("--list", action="store_true", help="print the selected mutants and stop")
@@ -841,11 +850,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{len(mutants)} mutants")
             return 0
         rows = load_results(args.results)
-        todo = [
-            m
-            for m in mutants
-            if m.key not in rows or (args.retest_survivors and rows[m.key]["status"] == "survived")
-        ]
+        if args.retest:
+            todo = [m for m in mutants if m.key in rows and rows[m.key]["status"] in args.retest]
+        else:
+            todo = [m for m in mutants if m.key not in rows]
         print(f"{len(mutants)} mutants selected, {len(todo)} to run; copies in {work}", flush=True)
         if not todo:
             summarize(mutants, rows, pristine, args.late)

@@ -22,6 +22,7 @@ from lagav_env.control.objective import objective_slope, objective_value
 from lagav_env.control.setpoint import (
     budget_distance,
     deadlock_direction,
+    deadlock_rotate,
     dissipation_budget,
     lead_target,
     setpoint_step,
@@ -156,6 +157,19 @@ def test_deadlock_direction_skips_a_first_choice_that_vanishes():
     norm = deadlock_direction(np.array([0.0, 1.0, -1.0]), out)
     np.testing.assert_array_equal(out, [1.0, 1.0, 1.0])
     assert norm == math.sqrt(3.0)
+
+
+def test_deadlock_rotate_turns_an_offset_of_exactly_one_metre():
+    """Catches the "at the set-point" guard ``d == 0`` moved to another distance (``d == 1``): an
+    agent exactly 1 m from its set-point turns it by ``kappa^o ||w|| dt / ||c||`` like any other,
+    keeping ``||c||`` (in 2-D, ``c`` turns clockwise: ``q^o`` moves along ``w``, +90 degrees)."""
+    q = np.zeros((1, 2))
+    qo = np.array([[-1.0, 0.0]])  # c = q - q^o = (1, 0), w = (0, 1)
+    angle = deadlock_rotate(q, qo, 0, 8.0, 0.01, np.empty((2, 2)))
+    assert angle == pytest.approx(0.08, rel=1e-15)
+    c = q[0] - qo[0]
+    np.testing.assert_allclose(c, [math.cos(0.08), -math.sin(0.08)], rtol=1e-14)
+    assert np.linalg.norm(c) == pytest.approx(1.0, rel=1e-15)
 
 
 # ---------------------------------------------------------------------------- local_law

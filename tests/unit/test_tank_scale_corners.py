@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lagav_env.sim import tank_scale
+from lagav_env import AgentParams, DoubleIntegrator, SwarmParams
+from lagav_env.sim import MODE_TANK, Diagnostics, SwarmState, kernel_config, run_steps, tank_scale
 
 
 def coefficients(v, v_free, dv, uL, kappa, mubar, refill, dt):
@@ -36,16 +37,28 @@ def spend(s, v, v_free, dv, uL, kappa=1.0, mubar=1.0, refill=1.0, dt=1.0):
     return dt / mubar * (s * uL - refill * kappa * v) @ (v + v_free + s * dv) / 2
 
 
-def test_overdrawn_at_zero_and_rising_returns_zero():
-    """Catches dropping ``b >= 0`` from the "f > 0 on all of [0, 1]" test (or joining its
-    alternatives by ``and``): the velocity reverses within the step, so the damping alone overdraws
-    an empty tank (c = 0.25 > 0), and the force only adds to the spend (b = 1.5 > 0). The
-    quadratic's larger root is -0.25, which must not be returned: no scale is affordable."""
+@pytest.mark.parametrize("mubar", [1.0, 2.0])
+def test_overdrawn_at_zero_and_rising_returns_zero(mubar):
+    """Catches dropping ``b >= 0`` from the "f > 0 on all of [0, 1]" test (or moving its threshold
+    off 0, or joining its alternatives by ``and``): the velocity reverses within the step, so the
+    damping alone overdraws an empty tank (c = 0.25 / mubar > 0), and the force only adds to the
+    spend (b = 1.5 / mubar > 0, below 1 for mubar = 2). The quadratic's larger root is -0.25,
+    which must not be returned: no scale is affordable."""
     case = dict(v=[1.0, 0.0], v_free=[-1.5, 0.0], dv=[-1.0, 0.0], uL=[-4.0, 0.0])
+    a, b, c = coefficients(**case, kappa=1.0, mubar=mubar, refill=1.0, dt=1.0)
+    assert (a, b, c) == (2.0 / mubar, 1.5 / mubar, 0.25 / mubar)
+    assert b * b - 4 * a * c == 0.25 / mubar**2  # real roots, both negative
+    assert scale(**case, mubar=mubar) == 0.0
+
+
+def test_a_tangent_spend_affords_exactly_its_double_root():
+    """Catches ``disc < 0`` as ``<= 0``: spend(s) = (s - 1/2)^2 exactly (a = 1, b = -1, c = 1/4), so
+    the tank affords s = 1/2 and nothing else; a zero discriminant is a root, not "no root"."""
+    case = dict(v=[1.0, 0.0], v_free=[-1.5, 0.0], dv=[1.0, 0.0], uL=[2.0, 0.0])
     a, b, c = coefficients(**case, kappa=1.0, mubar=1.0, refill=1.0, dt=1.0)
-    assert (a, b, c) == (2.0, 1.5, 0.25)
-    assert b * b - 4 * a * c == 0.25  # real roots, both negative
-    assert scale(**case) == 0.0
+    assert (a, b, c) == (1.0, -1.0, 0.25) and b * b - 4 * a * c == 0.0
+    assert scale(**case) == 0.5
+    assert spend(0.5, **case) == 0.0
 
 
 def test_overdrawn_at_zero_without_real_roots_returns_zero():
@@ -149,3 +162,36 @@ def test_the_damping_refund_buys_force():
     assert none == 0.0
     assert full > 0.0
     assert spend(full, **case, refill=1.0, dt=0.1) == pytest.approx(0.0, abs=1e-15) or full == 1.0
+
+
+def test_one_kernel_step_from_rest_spends_exactly_a_small_tank():
+    """The kernel's tank step (``MODE_TANK`` in ``advance``) as tank_scale sees it: catches the
+    velocity change of ``u^L`` left out of the step's spend (``dv = 0``: the force's own kinetic
+    energy ``dt^2 ||u^L||^2 / (2 m mubar)`` not charged, so s = 1 and the tank overdraws).
+
+    A lone agent at rest (no damping, no avoidance in the step), ``u^L`` at its cap ``mubar beta``,
+    a tank of a quarter of what the full force would cost: s = 1/2, and the kinetic energy bought
+    is exactly the tank."""
+    params = SwarmParams(
+        agents=(AgentParams(vehicle=DoubleIntegrator(2.0), mu=100.0, kappa=3.0, alpha=1.0),),
+        R=6.0,
+        r=2.0,
+        h=5.0,
+    )
+    mubar, dt, mass = params.mubar[0], 0.01, 2.0
+    assert mubar == 50.0
+    full = dt**2 * mubar**2 / (2 * mass * mubar)  # the spend of s = 1 from rest
+    level = full / 4
+    state = SwarmState(
+        np.zeros((1, 2)),
+        np.zeros((1, 2)),
+        np.zeros((1, 2)),
+        store=np.array([level]),
+        store_cap=np.array([level]),
+    )
+    cfg = kernel_config(params, mode=MODE_TANK, refill=0.0)
+    run_steps(params, state, dt, 1, Diagnostics(1), cfg, u_ext=np.array([[1e3, 0.0]]))
+    np.testing.assert_allclose(state.v[0], [0.5 * dt * mubar / mass, 0.0], rtol=1e-12)
+    kinetic = 0.5 * mass * state.v[0] @ state.v[0] / mubar
+    assert kinetic == pytest.approx(level, rel=1e-12)
+    assert state.store[0] == pytest.approx(0.0, abs=1e-15)
