@@ -11,6 +11,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
+from lagav_env.control.law import avoidance_sum
 from lagav_env.scenario import Scenario
 from lagav_env.sensing import ObservationLayout, base_layout, sense_neighbors
 from lagav_env.sim import (
@@ -65,22 +66,26 @@ class LagavParallelEnv(ParallelEnv):
 
     ## Observation Space
 
-    ``Box(-inf, inf, (size,), float32)`` per agent, laid out by :meth:`observation_layout`
-    (read it by name, never by index):
+    ``Box(low, high, (size,), float32)`` per agent, laid out by :meth:`observation_layout`
+    (read it by name, never by index); the bounds are finite where the physics gives them
+    (``observation_bounds``), infinite where nothing does:
 
-    | field | shape | meaning |
-    |---|---|---|
-    | ``goal`` | (n,) | goal offset ``q*_i - q_i`` (m) |
-    | ``velocity`` | (n,) | ``q_i'`` (m/s) |
-    | ``neighbors_pos`` | (K, n) | ``q_j - q_i`` for the K nearest agents within R, nearest first (m) |
-    | ``neighbors_vel`` | (K, n) | ``q_j' - q_i'`` for the same agents (m/s) |
-    | ``neighbors_mask`` | (K,) | 1 for a filled slot, 0 for an empty one |
+    | field | shape | meaning | bounds |
+    |---|---|---|---|
+    | ``goal`` | (n,) | goal offset ``q*_i - q_i`` (m) | none: goals may be anywhere |
+    | ``velocity`` | (n,) | ``q_i'`` (m/s) | none: a policy may accelerate for the whole episode |
+    | ``neighbors_pos`` | (K, n) | ``q_j - q_i`` of the K nearest within R, nearest first (m) | ``[-R, R]`` |
+    | ``neighbors_vel`` | (K, n) | ``q_j' - q_i'`` for the same agents (m/s) | none (as ``velocity``) |
+    | ``neighbors_mask`` | (K,) | 1 for a filled slot, 0 for an empty one | ``[0, 1]`` |
+
+    The certified shields bound the speeds too (:mod:`lagav_env.shield`).
 
     ``K = min(nbar_valid, N - 1)``: the valid packing bound (not the paper's eq. (15)) on how
     many agents can be within R while all stay more than r apart. If a policy crowds more than K
     into range, the nearest K are kept. Optional sensing imperfections (seeded): ``obs_noise``,
     the standard deviation (m, m/s) of Gaussian noise on filled neighbour slots; ``obs_dropout``,
-    the probability that a filled slot is dropped (its mask and values set to 0).
+    the probability that a filled slot is dropped (its mask and values set to 0). Noisy positions
+    are clipped to ``[-R, R]``: a sensor reports within its range.
     ``state()`` is the global state ``[q, q', q*]`` of all agents, flattened, float32.
 
     ## Rewards
@@ -105,7 +110,10 @@ class LagavParallelEnv(ParallelEnv):
     ``arrived`` (now within ``arrival_tolerance`` of the goal); ``control_ratio`` (the force's
     norm before the actuator limit, in units of mu, the largest over the kernel steps: here the
     action's norm, under a shield the force it applied) and ``saturated`` (``control_ratio > 1``);
-    ``neighbors_in_range`` (may exceed K).
+    ``neighbors_in_range`` (may exceed K). ``reset`` returns the same keys with the same types
+    (trainers such as TorchRL build their info specs from it): ``cost`` and ``min_distance``
+    then describe the initial state alone, ``control_ratio`` is 0.0 and ``saturated`` False (no
+    force has acted yet).
 
     ## Starting State
 
@@ -222,7 +230,10 @@ class LagavParallelEnv(ParallelEnv):
         self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         self._layout = base_layout(self.n, self.K)
-        self._obs_space = spaces.Box(-np.inf, np.inf, (self._layout.size,), np.float32)
+        R = params.R
+        #: Field -> (low, high) of every entry, where the physics bounds it (the rest is unbounded).
+        self.observation_bounds = {"neighbors_pos": (-R, R), "neighbors_mask": (0.0, 1.0)}
+        self._obs_space = spaces.Box(*self._layout.bounds(self.observation_bounds), dtype=np.float32)
         if self.action_mode == "unit":
             self._act_spaces = {a: spaces.Box(-1.0, 1.0, (self.n,), np.float32) for a in self.possible_agents}
         else:
@@ -272,8 +283,10 @@ class LagavParallelEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.reset()
         observations = self._observe()
-        infos = {a: {} for a in self.agents}
-        return observations, infos
+        nearest, close = np.empty(self.N), np.empty(self.N, dtype=np.int64)
+        avoidance_sum(self._state.q, self.scenario.params.R, self.scenario.params.h, self.scenario.params.r,
+                      np.empty((self.N, self.n)), nearest, close)  # fmt: skip
+        return observations, self._infos(close, nearest, np.zeros(self.N), self._reached)
 
     def step(self, actions: Mapping[str, Any]):
         raw = self._stack_actions(actions)
@@ -313,27 +326,32 @@ class LagavParallelEnv(ParallelEnv):
         done = bool(np.all(arrived)) or (self.terminate_on_collision and collided)
         truncate = self.num_steps >= self.max_cycles
         observations = self._observe()
-        in_range = self._in_range
         agents = self.agents
         rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
         terminations = {a: done for a in agents}
         truncations = {a: truncate and not done for a in agents}
-        infos = {
-            a: {
-                "cost": int(cost[i]),
-                "min_distance": float(window[i, NEAREST]),
-                "arrived": bool(arrived[i]),
-                "saturated": bool(requested[i] > 1.0),
-                "control_ratio": float(requested[i]),
-                "neighbors_in_range": int(in_range[i]),
-            }
-            for i, a in enumerate(agents)
-        }
+        infos = self._infos(cost, window[:, NEAREST], requested, arrived)
         if done or truncate:
             self.agents = []
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def _infos(self, cost, nearest, requested, arrived) -> dict[str, dict[str, Any]]:
+        """The per-agent infos (see the class docstring) from per-agent arrays; the same keys and
+        types at reset, where ``cost`` and ``min_distance`` describe the initial state alone."""
+        in_range = self._in_range
+        return {
+            a: {
+                "cost": int(cost[i]),
+                "min_distance": float(nearest[i]),
+                "arrived": bool(arrived[i]),
+                "saturated": bool(requested[i] > 1.0),
+                "control_ratio": float(requested[i]),
+                "neighbors_in_range": int(in_range[i]),
+            }
+            for i, a in enumerate(self.agents)
+        }
 
     def state(self) -> np.ndarray:
         if self._state is None:
@@ -434,6 +452,8 @@ class LagavParallelEnv(ParallelEnv):
             mask *= self.np_random.random(mask.shape) >= self.obs_dropout
         if self.obs_noise > 0:
             rel_pos += self.np_random.normal(0.0, self.obs_noise, rel_pos.shape)
+            R = self.scenario.params.R
+            np.clip(rel_pos, -R, R, out=rel_pos)  # a sensor reports within its range
             rel_vel += self.np_random.normal(0.0, self.obs_noise, rel_vel.shape)
         rel_pos *= mask[..., None]
         rel_vel *= mask[..., None]
@@ -473,13 +493,34 @@ def _nonnegative(name: str, value: Any) -> float:
     return value
 
 
-def parallel_env(scenario: str | Scenario = "circle", **kwargs: Any) -> LagavParallelEnv:
-    """The swarm as a PettingZoo ``ParallelEnv`` (see :class:`LagavParallelEnv`)."""
-    return LagavParallelEnv(scenario, **kwargs)
+def parallel_env(
+    scenario: str | Scenario = "circle",
+    *,
+    shield: str | None = None,
+    strict: bool = False,
+    shield_options: Mapping[str, Any] | None = None,
+    **kwargs: Any,
+):
+    """The swarm as a PettingZoo ``ParallelEnv`` (see :class:`LagavParallelEnv`).
+
+    ``shield`` (a mode of :func:`lagav_env.shield`), ``strict`` and ``shield_options`` (that
+    function's options, e.g. ``{"waypoint_range": 2.0}``) wrap it in a shield, so that the registry
+    ids build shielded envs too: ``pettingzoo.make("parallel", "lagav/Circle-v0", shield="tank")``.
+    """
+    env_ = LagavParallelEnv(scenario, **kwargs)
+    if shield is None:
+        if strict or shield_options:
+            raise ValueError("strict and shield_options need a shield mode (shield='setpoint', 'tank', ...)")
+        return env_
+    if shield_options is not None and not isinstance(shield_options, Mapping):
+        raise ValueError(f"shield_options must be a mapping of shield options, got {shield_options!r}")
+    from lagav_env.shield import shield as wrap
+
+    return wrap(env_, shield, strict, **(shield_options or {}))
 
 
 def env(scenario: str | Scenario = "circle", **kwargs: Any):
-    """The swarm as a PettingZoo ``AECEnv`` (agents act in turn; see :class:`LagavParallelEnv`)."""
+    """The swarm as a PettingZoo ``AECEnv`` (agents act in turn; the keywords of :func:`parallel_env`)."""
     from pettingzoo.utils.conversions import parallel_to_aec
 
     return parallel_to_aec(parallel_env(scenario, **kwargs))

@@ -1,7 +1,10 @@
 """Registry ids: every scenario preset in PettingZoo's registry and, as a centralized view, Gymnasium's.
 
 ``pettingzoo.make("parallel", "lagav/Circle-v0")``, ``pettingzoo.make("aec", "lagav/Circle-v0")``
-and ``gymnasium.make("lagav/Circle-v0")`` work right after ``import lagav_env``.
+and ``gymnasium.make("lagav/Circle-v0")`` work right after ``import lagav_env``; every keyword of
+:func:`lagav_env.parallel_env` passes through, ``shield="tank"`` included. PettingZoo has a
+registry from 1.27 on; under older releases only the Gymnasium ids are registered (build the
+PettingZoo envs with :func:`lagav_env.parallel_env`).
 """
 
 from __future__ import annotations
@@ -22,15 +25,16 @@ def env_id(preset: str) -> str:
 
 def register_all() -> list[str]:
     """Register every preset (idempotent); returns the ids."""
+    has_registry = hasattr(pettingzoo, "register")  # PettingZoo >= 1.27
     ids = []
     for name, preset in PRESETS.items():
         id_ = env_id(name)
         max_cycles = int(preset.env_defaults["max_cycles"])
         kwargs = {"scenario": name}
-        if id_ not in pettingzoo.parallel_registry:
+        if has_registry and id_ not in pettingzoo.parallel_registry:
             pettingzoo.register("parallel", id_, entry_point="lagav_env.env:parallel_env", kwargs=kwargs,
                                 max_cycles=max_cycles)  # fmt: skip
-        if id_ not in pettingzoo.aec_registry:
+        if has_registry and id_ not in pettingzoo.aec_registry:
             pettingzoo.register(
                 "aec", id_, entry_point="lagav_env.env:env", kwargs=kwargs, max_cycles=max_cycles
             )

@@ -81,6 +81,19 @@ class ObservationLayout:
         """Field name -> slice of the flat vector."""
         return {name: s for name, _, s in self._spans}
 
+    def bounds(self, limits: Mapping[str, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+        """Entry-wise ``(low, high)`` float32 arrays of the flat vector: ``limits[name] = (lo, hi)``
+        bounds every entry of field ``name``; fields not named are unbounded (``-inf, inf``)."""
+        unknown = sorted(set(limits) - {name for name, _ in self.fields})
+        if unknown:
+            raise ValueError(f"no observation fields {unknown}; the layout has {[n for n, _ in self.fields]}")
+        low = np.full(self.size, -np.inf, dtype=np.float32)
+        high = np.full(self.size, np.inf, dtype=np.float32)
+        for name, _, s in self._spans:
+            if name in limits:
+                low[s], high[s] = limits[name]
+        return low, high
+
     def unflatten(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Field name -> array of the field's shape (views of ``obs``; batched ``(..., size)`` works too)."""
         obs = np.asarray(obs)

@@ -52,6 +52,13 @@ refuse ``strict=True``); ``cbf``'s ``certificate`` is a :class:`ConditionalGuara
 so and reports the smallest initial barrier value. The CBF-QP's formulation, the exact small-QP
 routine and the fallback are in :mod:`lagav_env.control.cbf`.
 
+Under ``setpoint`` and ``tank`` the observation space bounds the speeds too: every entry of
+``velocity`` lies in ``[-eta, eta]`` and of ``neighbors_vel`` in ``[-2 eta, 2 eta]`` (Prop. 4.4,
+``eta`` the largest ``AgentParams.eta``), and the fills in ``[0, 1]`` (``observation_bounds``).
+A start faster than ``eta`` is not certified; should its speeds leave the bounds, the
+observation is clipped into the space, with a warning. ``additive`` and ``cbf`` keep the plain
+env's bounds: nothing in them bounds the speed.
+
 Observations gain, at the end of the base layout: ``setpoint`` (n,), ``q^o_i - q_i``, and under
 the banked set-point rule ``bank`` (1,), the bank's fill ``B_i / capacity_i``, in set-point mode;
 ``tank`` (1,), the tank's fill ``T_i / Tbar_i``, in tank mode. ``info[agent]`` gains
@@ -68,7 +75,10 @@ eq. (18) for the set-point shield: the discrete error the margin must cover),
 or the ball bound) or was infeasible, ``shield_delta`` is ``||u - u^L|| / mu`` (the fallback's
 included), and it adds ``cbf_infeasible`` (the number of this environment step's kernel steps in
 which the agent's QP was infeasible, or a neighbour was already within r, so that it braked
-instead) and ``cbf_infeasible_total`` (the same, summed over the episode so far).
+instead) and ``cbf_infeasible_total`` (the same, summed over the episode so far). ``reset``
+returns every one of these keys too, with the values of "nothing yet": no override (False, 0.0),
+no increase of ``W`` (0.0), no infeasible QP (0), the reset's ``certified`` and the initial tank
+or bank level.
 """
 
 from __future__ import annotations
@@ -98,6 +108,7 @@ from lagav_env.sim import (
     SHIELD_ACTIVE,
     SHIELD_DELTA,
     W_START,
+    WINDOW_COLUMNS,
     kernel_config,
 )
 
@@ -250,8 +261,17 @@ class ShieldedEnv(BaseParallelWrapper):
         setpoint_fields = (("setpoint", (env.n,)),) + ((("bank", (1,)),) if self.banked else ())
         extra = {"setpoint": setpoint_fields, "tank": (("tank", (1,)),), "additive": (), "cbf": ()}[mode]
         self.layout = ObservationLayout(env.layout.fields + extra)
-        self._obs_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
+        self.observation_bounds = dict(env.observation_bounds)
+        if mode in ("setpoint", "tank"):
+            eta = max(agent.eta for agent in params.agents)  # Prop. 4.4: ||q_i'|| <= eta_i
+            fill = {"setpoint": "bank", "tank": "tank"}[mode]
+            self.observation_bounds.update(velocity=(-eta, eta), neighbors_vel=(-2 * eta, 2 * eta))
+            if mode == "tank" or self.banked:
+                self.observation_bounds[fill] = (0.0, 1.0)
+        self._obs_low, self._obs_high = self.layout.bounds(self.observation_bounds)
+        self._obs_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         self._warned = False
+        self._warned_clip = False
         self.certificate: Certificate | ConditionalGuarantee | None = None
         self.tank_cap = np.zeros(params.N)
         self._infeasible_total = np.zeros(params.N, dtype=np.int64)
@@ -301,7 +321,8 @@ class ShieldedEnv(BaseParallelWrapper):
                 f"{', '.join(self.certificate.failed_premises) or 'the barrier inequality'}; W(0) = "
                 f"{self.certificate.V0:.4f} against the barrier {self.certificate.sharp.rhs:.4f})"
             )
-        return self._observe(observations), {a: {**infos[a], "certified": self.certified} for a in infos}
+        self._add_infos(infos, np.zeros((env.N, WINDOW_COLUMNS)), 0.0, 0.0)
+        return self._observe(observations), infos
 
     def step(self, actions: Mapping[str, Any]):
         env = self.env
@@ -321,26 +342,31 @@ class ShieldedEnv(BaseParallelWrapper):
                 f"the barrier {self.certificate.sharp.rhs:.4f} at t = {env._state.t:.2f} s; enlarge margin "
                 "or shorten dt"
             )
+        self._infeasible_total += window[:, CBF_INFEASIBLE].astype(np.int64)
+        self._add_infos(infos, window, diag[MAX_EXCESS], diag[MAX_DV])
+        return self._observe(observations), rewards, terminations, truncations, infos
+
+    # -- internals ----------------------------------------------------------------------------------
+
+    def _add_infos(self, infos: dict[str, dict], window: np.ndarray, w_increase: float, w_step: float):
+        """Add the shield's keys to each agent's info from the step's per-agent ``window`` (zeros at
+        reset, so the keys and their types are the same at reset and at every step)."""
+        env = self.env
         for agent, info in infos.items():
             i = env.agent_name_mapping[agent]
             info["shield_active"] = bool(window[i, SHIELD_ACTIVE] > 0)
             info["shield_delta"] = float(window[i, SHIELD_DELTA])
             info["certified"] = self.certified
             if self.shield_mode == "cbf":  # no energy to report; the QPs that failed instead
-                count = int(window[i, CBF_INFEASIBLE])
-                self._infeasible_total[i] += count
-                info["cbf_infeasible"] = count
+                info["cbf_infeasible"] = int(window[i, CBF_INFEASIBLE])
                 info["cbf_infeasible_total"] = int(self._infeasible_total[i])
                 continue
-            info["w_increase"] = float(diag[MAX_EXCESS])
-            info["w_step_increase"] = float(diag[MAX_DV])
+            info["w_increase"] = float(w_increase)
+            info["w_step_increase"] = float(w_step)
             if self.shield_mode == "tank":
                 info["tank"] = float(env._state.store[i])
             elif self.banked:
                 info["bank"] = float(env._state.store[i])
-        return self._observe(observations), rewards, terminations, truncations, infos
-
-    # -- internals ----------------------------------------------------------------------------------
 
     def _initial_barrier(self) -> float:
         """The smallest ``h_ij`` over the pairs within R at the current state (the CBF-QP's own)."""
@@ -385,10 +411,30 @@ class ShieldedEnv(BaseParallelWrapper):
             extra = np.concatenate([state.qo - state.q, fill], axis=1) if self.banked else state.qo - state.q
         else:
             extra = fill
-        return {
+        joined = {
             a: np.concatenate([obs, extra[env.agent_name_mapping[a]].astype(np.float32)])
             for a, obs in observations.items()
         }
+        for obs in joined.values():
+            outside = (obs < self._obs_low) | (obs > self._obs_high)
+            if outside.any():
+                self._clip(obs, outside)
+        return joined
+
+    def _clip(self, obs: np.ndarray, outside: np.ndarray) -> None:
+        """Clip ``obs`` into the space; only a start that Prop. 4.4 does not cover (a speed above
+        eta: the reset reported it uncertified) gets here. Warns once."""
+        if not self._warned_clip:
+            self._warned_clip = True
+            field = next(name for name, s in self.layout.slices().items() if outside[s].any())
+            warnings.warn(
+                f"observation field {field!r} left its bounds {self.observation_bounds[field]} (a speed "
+                "above Prop. 4.4's eta, from an uncertified start); clipped into the observation space "
+                "(warned once)",
+                CertificateWarning,
+                stacklevel=4,
+            )
+        np.clip(obs, self._obs_low, self._obs_high, out=obs)
 
 
 def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **options: Any) -> ShieldedEnv:

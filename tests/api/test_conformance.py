@@ -30,6 +30,10 @@ PRESET_NAMES = sorted(PRESETS)
 IDS = [lagav_env.env_id(name) for name in PRESET_NAMES]
 
 pytestmark = pytest.mark.usefixtures("benign_warnings_ignored")
+#: PettingZoo has a registry from 1.27 on; older releases admitted by pyproject.toml lack it.
+needs_pz_registry = pytest.mark.skipif(
+    not hasattr(pettingzoo, "register"), reason=f"PettingZoo {pettingzoo.__version__} has no registry"
+)
 
 
 # -- PettingZoo's checkers ------------------------------------------------------------------------
@@ -157,6 +161,11 @@ def test_every_preset_is_registered():
     for id_ in IDS:
         assert id_.startswith("lagav/") and id_.endswith("-v0")
         assert id_ in gymnasium.registry
+
+
+@needs_pz_registry
+def test_every_preset_is_in_pettingzoos_registries():
+    for id_ in IDS:
         assert id_ in pettingzoo.parallel_registry
         assert id_ in pettingzoo.aec_registry
 
@@ -233,7 +242,10 @@ print(json.dumps(out))
 """
 
 
-@pytest.mark.parametrize("kind", ["parallel", "aec", "gymnasium"])
+@pytest.mark.parametrize(
+    "kind", [pytest.param("parallel", marks=needs_pz_registry), pytest.param("aec", marks=needs_pz_registry),
+             "gymnasium"]
+)  # fmt: skip
 def test_make_works_right_after_import_in_a_fresh_interpreter(kind):
     proc = subprocess.run(
         [sys.executable, "-c", _FRESH, kind], capture_output=True, text=True, timeout=120, check=False
@@ -262,6 +274,7 @@ def test_gymnasium_max_cycles_override_is_the_episode_length():
         assert truncated == (step == 7) and not terminated
 
 
+@needs_pz_registry
 def test_make_passes_overrides_and_max_cycles():
     par = pettingzoo.make("parallel", lagav_env.env_id("random"), N=5, max_cycles=7)
     assert (par.N, par.max_cycles) == (5, 7)
