@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -10,6 +11,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from lagav_env.control.law import avoidance_sum
 from lagav_env.scenario import Scenario
@@ -28,6 +31,9 @@ from lagav_env.sim import (
 
 #: Default reward weights (see the class docstring).
 REWARD_WEIGHTS = {"progress": 1.0, "arrival": 10.0, "collision": 10.0, "effort": 0.01, "time": 0.0}
+#: Actions whose largest entry exceeds this are shrunk along their direction first, so that neither
+#: ``||a||^2`` nor ``mu a`` can overflow (the norm saturation maps them to the same force anyway).
+ACTION_CAP = 1e100
 #: Environment options and their defaults; ``None`` takes the scenario preset's value.
 ENV_OPTIONS = {
     "dt": None,
@@ -62,7 +68,11 @@ class LagavParallelEnv(ParallelEnv):
     ``Box(-mu_i, mu_i, (n,))``, saturated the same way to ``||u_i|| <= mu_i``. The force is held
     over the environment step ``dt`` and integrated in ``substeps`` kernel steps. Actions with
     NaN or infinite entries, the wrong shape, a non-numeric dtype, missing or unknown agents are
-    rejected with a ``ValueError``. ``info[agent]["saturated"]`` says when the norm saturation binds.
+    rejected with a ``ValueError``; finite actions of any size keep their direction (one whose
+    largest entry exceeds ``ACTION_CAP`` is first shrunk to it, so nothing overflows).
+    ``info[agent]["saturated"]`` says when the norm saturation binds. ``reset`` defines no
+    ``options`` and ignores a mapping's keys (PettingZoo's checkers pass some); it warns about
+    keys that belong to the constructor (``N``, ``dt``, ...).
 
     ## Observation Space
 
@@ -156,6 +166,7 @@ class LagavParallelEnv(ParallelEnv):
             if kwargs:
                 raise ValueError(f"scenario overrides {sorted(kwargs)} need a preset name, not a Scenario")
             self._preset_name, self._overrides = None, {}
+            self._overrides_allowed = ()
             self._fixed = scenario
             env_defaults = {"dt": scenarios.ENV_DT, "max_cycles": 500}
         else:
@@ -169,6 +180,7 @@ class LagavParallelEnv(ParallelEnv):
                     f"{sorted(ENV_OPTIONS)}; scenario overrides: {sorted(preset.defaults)}"
                 )
             self._preset_name, self._overrides = scenario, dict(kwargs)
+            self._overrides_allowed = tuple(preset.defaults)
             self._fixed = None
             env_defaults = dict(preset.env_defaults)
         if render_mode not in (None, *self.metadata["render_modes"]):
@@ -229,6 +241,7 @@ class LagavParallelEnv(ParallelEnv):
         self.possible_agents = [f"agent_{i}" for i in range(self.N)]
         self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
+        self.num_steps = 0
         self._layout = base_layout(self.n, self.K)
         R = params.R
         #: Field -> (low, high) of every entry, where the physics bounds it (the rest is unbounded).
@@ -271,6 +284,15 @@ class LagavParallelEnv(ParallelEnv):
     # -- episode ------------------------------------------------------------------------------------
 
     def reset(self, seed: int | None = None, options: Mapping | None = None):
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"reset() options must be a mapping or None, got {options!r}")
+        misplaced = sorted(set(options or ()) & (set(ENV_OPTIONS) | set(self._overrides_allowed)), key=str)
+        if misplaced:
+            warnings.warn(
+                f"reset() ignores options {misplaced}: environment options and scenario overrides go to "
+                "the constructor (parallel_env(..., N=5))",
+                stacklevel=2,
+            )
         if seed is not None:
             self.np_random, self._seed = seeding.np_random(seed)
         self.scenario = self._build_scenario()
@@ -407,7 +429,7 @@ class LagavParallelEnv(ParallelEnv):
     def _index(self, agent: str) -> int:
         try:
             return self.agent_name_mapping[agent]
-        except KeyError:
+        except (KeyError, TypeError):  # TypeError: an unhashable name
             raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}") from None
 
     def _goal_distances(self) -> np.ndarray:
@@ -431,7 +453,12 @@ class LagavParallelEnv(ParallelEnv):
             )
         raw = np.empty((self.N, self.n))
         for agent, action in actions.items():
-            a = np.asarray(action)
+            try:
+                a = np.asarray(action)
+            except (ValueError, TypeError):  # ragged nesting
+                raise ValueError(
+                    f"action of {agent} must be a numeric array of shape ({self.n},), got {action!r}"
+                ) from None
             if a.dtype.kind not in "fiu":
                 raise ValueError(f"action of {agent} must be numeric, got dtype {a.dtype}")
             if a.shape != (self.n,):
@@ -440,6 +467,10 @@ class LagavParallelEnv(ParallelEnv):
         if not np.isfinite(raw).all():
             bad = self.possible_agents[int(np.argwhere(~np.isfinite(raw))[0, 0])]
             raise ValueError(f"action of {bad} must be finite, got {actions[bad]!r}")
+        peak = np.abs(raw).max(axis=1, keepdims=True)
+        huge = peak > ACTION_CAP
+        if huge.any():
+            raw = np.where(huge, raw / np.where(huge, peak, 1.0) * ACTION_CAP, raw)
         return raw
 
     def _observe(self) -> dict[str, np.ndarray]:
@@ -521,6 +552,26 @@ def parallel_env(
 
 def env(scenario: str | Scenario = "circle", **kwargs: Any):
     """The swarm as a PettingZoo ``AECEnv`` (agents act in turn; the keywords of :func:`parallel_env`)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
+    return _OrderEnforcing(_AECView(parallel_env(scenario, **kwargs)))
 
-    return parallel_to_aec(parallel_env(scenario, **kwargs))
+
+class _AECView(parallel_to_aec_wrapper):
+    """PettingZoo's conversion, with a clear error (and no lost action) for a done agent's action."""
+
+    def step(self, action):
+        agent = self.agent_selection
+        if action is not None and (self.terminations[agent] or self.truncations[agent]):
+            raise ValueError(f"{agent} is done (terminated or truncated): step it with None, got {action!r}")
+        super().step(action)
+
+
+class _OrderEnforcing(OrderEnforcingWrapper):
+    """PettingZoo's order checks, except that a reset which raised does not count as a reset."""
+
+    def reset(self, seed=None, options=None):
+        has_reset = self._has_reset
+        try:
+            super().reset(seed=seed, options=options)
+        except Exception:
+            self._has_reset = has_reset
+            raise

@@ -41,6 +41,10 @@ def register_all() -> list[str]:
         if id_ not in gymnasium.registry:
             # no max_episode_steps: the environment truncates itself at its own max_cycles, which
             # a user may override; a TimeLimit fixed at the preset's value would cut it short
-            gymnasium.register(id_, entry_point="lagav_env.wrappers:CentralizedEnv", kwargs=kwargs)
+            # no passive checker: Gymnasium marks the first reset checked before calling it, so a
+            # rejected first reset (a bad seed) would break every later step; tests run check_env
+            gymnasium.register(
+                id_, entry_point="lagav_env.wrappers:CentralizedEnv", kwargs=kwargs, disable_env_checker=True
+            )
         ids.append(id_)
     return ids

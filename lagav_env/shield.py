@@ -273,6 +273,7 @@ class ShieldedEnv(BaseParallelWrapper):
         self._warned = False
         self._warned_clip = False
         self.certificate: Certificate | ConditionalGuarantee | None = None
+        self.certified = False
         self.tank_cap = np.zeros(params.N)
         self._infeasible_total = np.zeros(params.N, dtype=np.int64)
 
