@@ -5,7 +5,28 @@ environment with seed ``seed + k`` and seeds the policy with it too, so rows are
 the results do not depend on how many worker processes share the episodes. The pieces are pure:
 :func:`run_episode` (one episode -> its metrics), :func:`aggregate` (episodes -> a table row),
 :func:`markdown_table`, :func:`write_csv` and :func:`plot`; :func:`main` wires them to the command
-line. Columns of the table (:data:`COLUMNS`):
+line.
+
+Where the episodes run (``--backend``): ``local`` (the default) shares them among ``--workers``
+processes of this machine; ``ray`` sends each episode to a Ray task, with ``--workers`` tasks in
+flight. Without ``--ray-address`` it starts a private local Ray of ``--workers`` CPUs (even if
+a cluster runs here); ``--ray-address auto`` joins the cluster that ``ray start --head`` started on
+this machine, ``HOST:6379`` the one whose head is there, and ``ray://HOST:10001`` one through Ray
+Client (``pip install "ray[client]"``). Every node of a cluster needs lagav_env installed, the
+same version. Episodes are pure functions of their task, so every backend and worker count gives the
+same table, number for number.
+
+What a kill keeps: every finished episode is one JSON line of ``episodes.jsonl`` in ``--out``
+(:class:`Journal`), flushed and fsynced as soon as it finishes, so a run killed at any moment
+(SIGKILL, Ctrl-C) loses only the episodes that were running. ``--resume`` runs only the episodes
+the journal lacks, an episode being its (scenario, shield, policy, seed): the resumed table is the
+one an uninterrupted run writes, and a resumed run may add policies, shields, scenarios or
+episodes. It refuses a journal whose episodes ran with other ``--set``, ``--max-cycles`` or
+``--shield-option`` values (:data:`SETTINGS`). The table, its CSV, the plot and ``episodes.csv``
+are written to a temporary file and renamed over the old one (:func:`write_atomically`), so they
+are never left half-written.
+
+Columns of the table (:data:`COLUMNS`):
 
 =========================== =====================================================================
 column                      meaning
@@ -40,13 +61,16 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
+import logging
 import math
 import os
 import signal
 import sys
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import closing
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -54,7 +78,7 @@ from typing import Any
 
 import numpy as np
 
-from lagav_env._cli_checks import Interrupted, Parser, integer, out_folder, plain, require
+from lagav_env._cli_checks import Interrupted, Parser, UsageError, integer, out_folder, plain, require
 from lagav_env._cli_checks import run as run_cli
 from lagav_env.baselines.common import Unsupported, read_observations
 from lagav_env.baselines.registry import POLICIES, check_policy_name, make_policy, require_policy
@@ -87,6 +111,13 @@ COLUMNS = (
 )
 #: Output files written into ``--out``.
 OUTPUTS = ("evaluation.md", "evaluation.csv", "evaluation.png", "episodes.csv")
+#: The run's :class:`Journal` in ``--out``, what ``--resume`` reads.
+JOURNAL = "episodes.jsonl"
+#: The fields of an :class:`Episode` besides its combination and seed, and the options that set
+#: them: a journal's record is resumed only if they are the same.
+SETTINGS = {"overrides": "--set", "max_cycles": "--max-cycles", "shield_options": "--shield-option"}
+#: ``--backend`` values: processes of this machine, or Ray tasks.
+BACKENDS = ("local", "ray")
 MISSING = "—"
 #: ``lagav evaluate`` without ``--policy``.
 DEFAULT_POLICIES = ("analytic", "naive", "orca")
@@ -299,40 +330,181 @@ def plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     fig.savefig(path, dpi=DPI)
 
 
+def write_atomically(path: Path, write: Callable[[Path], Any]) -> None:
+    """``write(part)`` into a temporary file beside ``path``, then ``os.replace`` it onto ``path``: a
+    kill at any moment leaves the old file or the new one, never a truncated one."""
+    part = path.with_name(f".{path.stem}.part{path.suffix}")
+    try:
+        write(part)
+        os.replace(part, path)
+    except BaseException:
+        part.unlink(missing_ok=True)
+        raise
+
+
 def _ignore_interrupts() -> None:
     """Worker start-up: Ctrl-C is the parent's to handle (no traceback from each worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def run_all(
-    tasks: Sequence[Episode], workers: int, progress: bool = True, results: list | None = None
-) -> list[dict[str, Any]]:
-    """Every task's metrics, in the order of ``tasks``, with ``workers`` processes (1: this one),
-    appended to ``results`` (a new list by default), which keeps the finished ones on Ctrl-C.
+def _on_processes(tasks: Sequence[Episode], workers: int) -> Iterator[tuple[int, dict[str, Any]]]:
+    """``(index, metrics)`` of every task as it finishes, with ``workers`` processes (1: this one).
 
     Worker processes are started with ``spawn`` (safe with numba and threads, the same on every
-    platform); each episode builds its own environment and policy from its task alone, so the
-    results do not depend on ``workers``. On Ctrl-C the episodes not yet started are cancelled.
+    platform). When the caller stops early (Ctrl-C) the episodes not yet started are cancelled.
+    """
+    if workers == 1:
+        yield from enumerate(map(run_episode, tasks))
+        return
+    context = get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_interrupts) as pool:
+        futures = {pool.submit(run_episode, task): i for i, task in enumerate(tasks)}
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _on_ray(tasks: Sequence[Episode], workers: int, address: str | None) -> Iterator[tuple[int, dict]]:
+    """``(index, metrics)`` of every task as it finishes, each a Ray task, ``workers`` in flight.
+
+    Uses the Ray this process is connected to if any; otherwise connects to ``address`` (None: a
+    new local Ray of ``workers`` CPUs, even if a cluster runs here or ``RAY_ADDRESS`` names one),
+    and disconnects at the end. When the caller stops early (Ctrl-C) the tasks in flight are
+    cancelled.
+    """
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        own = {"address": "local", "num_cpus": workers} if address is None else {"address": address}
+        try:
+            ray.init(**own, include_dashboard=False, logging_level=logging.WARNING)
+        except ConnectionError as err:
+            raise UsageError(f"--ray-address {address}: {err} (ray start --head starts one)") from None
+    remote = ray.remote(num_cpus=1)(run_episode)
+    todo = list(enumerate(tasks))[::-1]
+    pending: dict[Any, int] = {}
+    try:
+        while todo or pending:
+            while todo and len(pending) < workers:
+                i, task = todo.pop()
+                pending[remote.remote(task)] = i
+            (ref,), _ = ray.wait(list(pending), num_returns=1)
+            yield pending.pop(ref), ray.get(ref)
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
+def run_all(
+    tasks: Sequence[Episode],
+    workers: int,
+    progress: bool = True,
+    done: Callable[[int, dict[str, Any]], Any] | None = None,
+    backend: str = "local",
+    address: str | None = None,
+) -> list[dict[str, Any]]:
+    """Every task's metrics, in the order of ``tasks``, run on ``backend`` (one of :data:`BACKENDS`)
+    by ``workers`` processes or Ray tasks; ``done(index, metrics)`` is called as each one finishes
+    (in any order), so that the caller keeps them when Ctrl-C stops the run.
+
+    Each episode builds its own environment and policy from its task alone, so the results do not
+    depend on ``backend`` or ``workers``. ``address`` is the Ray cluster's (see :func:`_on_ray`).
     """
     from tqdm.auto import tqdm
 
-    results = [] if results is None else results
-    with tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress) as bar:
-        if workers == 1:
-            for task in tasks:
-                results.append(run_episode(task))
-                bar.update()
-            return results
-        context = get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_interrupts) as pool:
+    finished = _on_ray(tasks, workers, address) if backend == "ray" else _on_processes(tasks, workers)
+    results: dict[int, dict[str, Any]] = {}
+    with closing(finished), tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress) as bar:
+        for i, metrics in finished:
+            results[i] = metrics
+            if done is not None:
+                done(i, metrics)
+            bar.update()
+    return [results[i] for i in range(len(tasks))]
+
+
+def _key(episode: Mapping[str, Any]) -> tuple:
+    """What identifies an episode of a run: its combination and its seed."""
+    return episode["scenario"], episode["shield"], episode["policy"], episode["seed"]
+
+
+def _json(value: Any) -> Any:
+    """``value`` as it reads back from JSON (tuples become lists)."""
+    return json.loads(json.dumps(value))
+
+
+def _as_options(name: str, value: Any) -> str:
+    """A recorded setting (``name`` of :data:`SETTINGS`, JSON form) as the command line gives it."""
+    option = SETTINGS[name]
+    if value in (None, []):
+        return f"no {option}"
+    if name == "max_cycles":
+        return f"{option} {value}"
+    return " ".join(f"{option} {k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in value)
+
+
+class Journal:
+    """``episodes.jsonl``: one JSON line per finished episode (:func:`run_episode`'s metrics), in
+    the order they finish, flushed and fsynced at once, so that a kill loses only the episodes that
+    were running. The file is started afresh at the first episode recorded, or appended to with
+    ``resume`` (after cutting a last line that a kill tore)."""
+
+    def __init__(self, path: str | os.PathLike, resume: bool = False):
+        self.path, self.resume, self._file = Path(path), resume, None
+
+    def _lines(self) -> tuple[list[bytes], int]:
+        """The complete lines and the size of the file without its torn last line (if any)."""
+        data = self.path.read_bytes() if self.path.exists() else b""
+        *lines, torn = data.split(b"\n")
+        return lines, len(data) - len(torn)
+
+    def read(self, tasks: Sequence[Episode]) -> dict[int, dict[str, Any]]:
+        """The recorded metrics of ``tasks``, by index in ``tasks`` (records of other combinations or
+        seeds are left out), or :class:`~lagav_env._cli_checks.UsageError` if a record of one of
+        them ran with other settings (:data:`SETTINGS`) or a line is not a record."""
+        index = {_key(asdict(task)): i for i, task in enumerate(tasks)}
+        found: dict[int, dict[str, Any]] = {}
+        for n, line in enumerate(self._lines()[0], 1):
             try:
-                for result in pool.map(run_episode, tasks):
-                    results.append(result)
-                    bar.update()
-            except KeyboardInterrupt:
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
-    return results
+                record = json.loads(line)
+                i = index.get(_key(record))
+            except (ValueError, KeyError, TypeError):
+                raise UsageError(f"--resume: line {n} of {self.path} is not an episode record") from None
+            if i is None:
+                continue
+            task = asdict(tasks[i])
+            changed = [name for name in SETTINGS if record.get(name) != _json(task[name])]
+            if changed:
+                was = ", ".join(_as_options(name, record.get(name)) for name in changed)
+                now = ", ".join(_as_options(name, _json(task[name])) for name in changed)
+                raise UsageError(
+                    f"--resume: {self.path} holds {' / '.join(map(str, _key(task)[:3]))} seed {task['seed']} "
+                    f"run with {was}, but this run has {now}; resume with the recorded options, or drop "
+                    "--resume (or choose another --out) to start afresh"
+                )
+            found[i] = {**record, **task}
+        return found
+
+    def record(self, metrics: Mapping[str, Any]) -> None:
+        """Append ``metrics`` as one line, on disk when this returns."""
+        if self._file is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if self.resume and self.path.exists():
+                os.truncate(self.path, self._lines()[1])
+            self._file = open(self.path, "a" if self.resume else "w")
+        self._file.write(json.dumps(dict(metrics)) + "\n")
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
 
 class PartialEvaluation(Interrupted):
@@ -369,10 +541,18 @@ def evaluate(
     workers: int = 1,
     progress: bool = True,
     shield_options: Mapping[str, Any] | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    journal: str | os.PathLike | None = None,
+    resume: bool = False,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The table rows of every (scenario, shield, policy), in that nesting order, and the metrics
-    of every episode (:func:`run_episode`) behind them. ``shield_options`` go to every shield that
-    accepts them (:func:`lagav_env.shield`; e.g. ``cbf_gamma`` to ``cbf`` only).
+    of every episode (:func:`run_episode`) behind them, in the same order. ``shield_options`` go to
+    every shield that accepts them (:func:`lagav_env.shield`; e.g. ``cbf_gamma`` to ``cbf`` only).
+    ``backend``, ``workers`` and ``address`` say where the episodes run (:func:`run_all`).
+
+    Every finished episode is recorded in the :class:`Journal` at path ``journal`` (None: none);
+    with ``resume``, the episodes it already holds are taken from it instead of run again.
 
     A combination whose policy raises :class:`~lagav_env.baselines.common.Unsupported` for its
     environment is skipped, with the reason in ``note``.
@@ -382,6 +562,8 @@ def evaluate(
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; known: {list(BACKENDS)}")
     settings = tuple(sorted((overrides or {}).items()))
     options = dict(shield_options or {})
     rows: list[Row] = []
@@ -403,12 +585,27 @@ def evaluate(
                 for k in range(episodes):
                     tasks.append(Episode(scenario, shield, policy, seed + k, settings, max_cycles, mine))
                     owners.append(row)
-    results: list[dict[str, Any]] = []
+    log = Journal(journal, resume) if journal is not None else None
+    results = log.read(tasks) if log is not None and resume else {}
+    if results and progress:
+        print(f"resuming: {len(results)} of {len(tasks)} episodes recorded in {journal}", file=sys.stderr)
+    todo = [i for i in range(len(tasks)) if i not in results]
+
+    def done(j: int, metrics: dict[str, Any]) -> None:
+        if log is not None:
+            log.record(metrics)  # first: the journal is never behind the table
+        results[todo[j]] = metrics
+
     try:
-        run_all(tasks, workers, progress, results)
+        if todo:
+            run_all([tasks[i] for i in todo], workers, progress, done, backend, address)
     except KeyboardInterrupt:
-        raise PartialEvaluation(_table(rows, owners, results, episodes), results, len(tasks)) from None
-    return _table(rows, owners, results, episodes), results
+        finished = [results[i] for i in sorted(results)]
+        raise PartialEvaluation(_table(rows, owners, results, episodes), finished, len(tasks)) from None
+    finally:
+        if log is not None:
+            log.close()
+    return _table(rows, owners, results, episodes), [results[i] for i in range(len(tasks))]
 
 
 def _options_for(shield: str, options: Mapping[str, Any]) -> dict[str, Any]:
@@ -418,10 +615,10 @@ def _options_for(shield: str, options: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in options.items() if MODE_ONLY_OPTIONS.get(k, shield) == shield}
 
 
-def _table(rows: list[Row], owners: list[Row], results: list[dict[str, Any]], episodes: int) -> list[dict]:
-    """The table rows once ``results`` (those of the first tasks, all when finished) are in."""
-    for row, result in zip(owners[: len(results)], results, strict=True):
-        row.episodes.append(result)
+def _table(rows: list[Row], owners: list[Row], results: Mapping[int, dict[str, Any]], episodes: int) -> list:
+    """The table rows once ``results`` (metrics by task index: all when finished) are in."""
+    for i in sorted(results):
+        owners[i].episodes.append(results[i])
     for row in rows:
         if not row.note and len(row.episodes) < episodes:
             row.note = f"interrupted after {len(row.episodes)} of {episodes} episodes"
@@ -431,17 +628,15 @@ def _table(rows: list[Row], owners: list[Row], results: list[dict[str, Any]], ep
 def write_outputs(
     rows: Sequence[Mapping[str, Any]], episodes: Sequence[Mapping[str, Any]], out: Path, header: str = ""
 ) -> list[Path]:
-    """Write :data:`OUTPUTS` into ``out``: the table as Markdown (after ``header``) and CSV, its
-    plot, and one CSV line per episode (empty if every combination was skipped)."""
+    """Write :data:`OUTPUTS` into ``out``, each by :func:`write_atomically`: the table as Markdown
+    (after ``header``) and CSV, its plot, and one CSV line per episode (empty if every combination
+    was skipped)."""
     out.mkdir(parents=True, exist_ok=True)
     md, table_csv, png, episodes_csv = (out / name for name in OUTPUTS)
-    md.write_text((header + "\n\n" if header else "") + markdown_table(rows))
-    write_csv(rows, table_csv, [k for k, _ in COLUMNS])
-    plot(rows, png)
-    if episodes:
-        write_csv(episodes, episodes_csv)
-    else:
-        episodes_csv.write_text("")
+    write_atomically(md, lambda p: p.write_text((header + "\n\n" if header else "") + markdown_table(rows)))
+    write_atomically(table_csv, lambda p: write_csv(rows, p, [k for k, _ in COLUMNS]))
+    write_atomically(png, lambda p: plot(rows, p))
+    write_atomically(episodes_csv, lambda p: write_csv(episodes, p) if episodes else p.write_text(""))
     return [md, table_csv, png, episodes_csv]
 
 
@@ -495,7 +690,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers",
         type=integer(1),
         default=min(2, os.cpu_count() or 1),
-        help="processes sharing the episodes (default min(2, cpu count)); the results do not depend on it",
+        help="processes sharing the episodes, or with --backend ray the Ray tasks in flight (and the CPUs "
+        "of the local Ray it starts); default min(2, cpu count); the results do not depend on it",
+    )
+    add(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="where the episodes run: local processes (default) or Ray tasks (needs the ray extra)",
+    )
+    add(
+        "--ray-address",
+        metavar="ADDRESS",
+        default=None,
+        help="with --backend ray: the cluster to join, 'auto' (the one `ray start --head` started here), "
+        "HOST:PORT (its head) or ray://HOST:PORT (Ray Client); default: start a local Ray of --workers CPUs",
+    )
+    add(
+        "--resume",
+        action="store_true",
+        help=f"run only the episodes (scenario, shield, policy, seed) that {JOURNAL} in --out does not "
+        "hold yet; --set, --max-cycles and --shield-option must be those of the recorded run",
     )
     add("--out", default="out/evaluate", help="output folder (default out/evaluate)")
     add("--quiet", action="store_true", help="no progress bar")
@@ -504,15 +719,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """``lagav evaluate`` with parsed ``args``: check them, evaluate, write the outputs, print the table.
 
-    Everything a user can get wrong (names, ``--out``, a missing extra) is checked before the first
-    episode. On Ctrl-C the finished episodes are written (rows left incomplete say so) and
-    :class:`~lagav_env._cli_checks.Interrupted` says where.
+    Everything a user can get wrong (names, ``--out``, a missing extra, a journal to resume that
+    is missing) is checked before the first episode. On Ctrl-C the finished episodes are written
+    (rows left incomplete say so) and :class:`~lagav_env._cli_checks.Interrupted` says where.
     """
     policies = args.policy or list(DEFAULT_POLICIES)
     shields, scenarios = args.shield or ["none"], args.scenario or ["circle"]
     check_names(policies, shields, scenarios)
     out = out_folder(args.out)
+    journal = out / JOURNAL
+    if args.resume and not journal.is_file():
+        raise UsageError(f"--resume: {out} holds no evaluation to resume ({JOURNAL} is missing)")
+    if args.ray_address is not None and args.backend != "ray":
+        raise UsageError("--ray-address needs --backend ray")
     require("render", "matplotlib", needs="evaluation.png needs")
+    if args.backend == "ray":
+        require("ray", "ray", needs="--backend ray needs")
     hint = "" if args.policy else "; the default policies include orca: choose others with --policy"
     for name in dict.fromkeys(policies):
         require_policy(name, hint)
@@ -527,16 +749,19 @@ def run(args: argparse.Namespace) -> int:
     try:
         rows, episodes = evaluate(
             policies, shields, scenarios, args.episodes, args.seed, overrides, args.max_cycles,
-            args.workers, progress=not args.quiet, shield_options=options,
+            args.workers, progress=not args.quiet, shield_options=options, backend=args.backend,
+            address=args.ray_address, journal=journal, resume=args.resume,
         )  # fmt: skip
     except PartialEvaluation as stop:
         if not stop.episodes:
             raise Interrupted("no episode had finished; nothing was written") from None
         write_outputs(stop.rows, stop.episodes, out, f"{header}; interrupted: {stop}")
-        raise Interrupted(f"{stop}; wrote them to {out}/ ({', '.join(OUTPUTS)})") from None
+        raise Interrupted(
+            f"{stop}; wrote them to {out}/ ({', '.join(OUTPUTS)}, {JOURNAL}); add --resume to finish the run"
+        ) from None
     paths = write_outputs(rows, episodes, out, header)
     print(markdown_table(rows), end="")
-    print("wrote " + ", ".join(str(p) for p in paths))
+    print("wrote " + ", ".join(str(p) for p in [*paths, journal] if p.exists()))
     return 0
 
 

@@ -40,6 +40,7 @@ _TOML = () if sys.version_info >= (3, 11) else ("tomli",)  # the stdlib's tomlli
 EXTRAS = {
     "render": ("matplotlib", "imageio"),
     "baselines": ("pyrvo",),
+    "ray": ("ray",),
     "train": ("stable_baselines3", "torch", "tensorboard", *_TOML),
 }
 
