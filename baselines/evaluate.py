@@ -78,7 +78,16 @@ from typing import Any
 
 import numpy as np
 
-from lagav_env._cli_checks import Interrupted, Parser, UsageError, integer, out_folder, plain, require
+from lagav_env._cli_checks import (
+    Interrupted,
+    Parser,
+    UsageError,
+    integer,
+    out_folder,
+    override,
+    plain,
+    require,
+)
 from lagav_env._cli_checks import run as run_cli
 from lagav_env.baselines.common import Unsupported, read_observations
 from lagav_env.baselines.registry import POLICIES, check_policy_name, make_policy, require_policy
@@ -642,7 +651,6 @@ def write_outputs(
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``lagav evaluate``."""
-    from lagav_env.cli import _override
     from lagav_env.scenarios import PRESETS
 
     add = parser.add_argument
@@ -668,7 +676,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add(
         "--set",
-        type=_override,
+        type=override,
         action="append",
         default=[],
         metavar="KEY=VALUE",
@@ -676,7 +684,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add(
         "--shield-option",
-        type=_override,
+        type=override,
         action="append",
         default=[],
         metavar="KEY=VALUE",

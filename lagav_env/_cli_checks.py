@@ -5,13 +5,14 @@ with :class:`Parser` and run through :func:`run`, which turns the errors a user 
 line on stderr: a mistake (``ValueError``, :class:`UsageError`, a missing optional extra, an
 ``OSError`` on a user's path) exits 2, Ctrl-C exits 130 and says what was kept. :func:`require`
 imports an optional extra's modules, :func:`out_folder` and :func:`out_file` check an output path,
-before any work.
+before any work; :func:`override` parses ``--set KEY=VALUE``.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import math
 import os
 import re
@@ -42,6 +43,7 @@ EXTRAS = {
     "baselines": ("pyrvo",),
     "ray": ("ray",),
     "train": ("stable_baselines3", "torch", "tensorboard", *_TOML),
+    "rllib": ("ray.rllib", "torch"),
 }
 
 
@@ -170,3 +172,15 @@ def run(prog: str, command: Callable[[], int]) -> int:
         return fail(prog, err)
     except OSError as err:  # a user's path that could not be read or written
         return fail(prog, f"{err.strerror or err}: {err.filename}" if err.filename else err)
+
+
+def override(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` (``--set``): VALUE as JSON where it parses (``N=6``, ``mu=[1, 2]``), else the
+    plain string (``packing=valid``)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"overrides are KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value

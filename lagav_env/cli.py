@@ -22,6 +22,7 @@ from lagav_env._cli_checks import (
     add_video_options,
     out_file,
     out_folder,
+    override,
     plain,
     require,
     run,
@@ -157,16 +158,6 @@ def _certify(args: argparse.Namespace) -> int:
     return 0 if cert.collision_free else 1
 
 
-def _override(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"overrides are KEY=VALUE, got {text!r}")
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value  # a plain string, e.g. packing=valid
-
-
 def _video(args: argparse.Namespace) -> int:
     from lagav_env.baselines.evaluate import start_episode
     from lagav_env.baselines.registry import check_policy_name, require_policy
@@ -195,7 +186,7 @@ def _video(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from lagav_env.baselines import evaluate
+    from lagav_env.baselines import campaign, evaluate
     from lagav_env.baselines.registry import MODEL_PREFIX, POLICIES
     from lagav_env.scenarios import PRESETS
 
@@ -239,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_video_options(vid, "out/episode.gif")
     vid.add_argument(
-        "--set", type=_override, action="append", default=[], metavar="KEY=VALUE",
+        "--set", type=override, action="append", default=[], metavar="KEY=VALUE",
         help="scenario override or environment option, e.g. --set N=8 --set mu=5000 (repeatable)",
     )  # fmt: skip
     vid.set_defaults(func=_video)
@@ -252,6 +243,14 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_arguments(ev)
     ev.set_defaults(func=evaluate.run)
 
+    cam = sub.add_parser(
+        "campaign",
+        help="adversaries against the certified shields on thousands of starts (exit 1 on a violation)",
+        description=plain(campaign.__doc__.split("\n")[0]),
+    )
+    campaign.add_arguments(cam)
+    cam.set_defaults(func=campaign.run)
+
     tr = sub.add_parser(
         "train",
         help="train PPO with parameter sharing from a TOML config (the train extra); lagav train -h",
@@ -259,6 +258,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument("rest", nargs=argparse.REMAINDER)
     tr.set_defaults(func=_train)
+
+    trr = sub.add_parser(
+        "train-rllib",
+        help="PPO with RLlib on a local or remote Ray cluster (the rllib extra); lagav train-rllib -h",
+        add_help=False,
+    )
+    trr.add_argument("rest", nargs=argparse.REMAINDER)
+    trr.set_defaults(func=_train_rllib)
 
     cer = sub.add_parser(
         "certify",
@@ -279,10 +286,19 @@ def _train(args: argparse.Namespace) -> int:
     return train_main(args.rest)
 
 
+def _train_rllib(args: argparse.Namespace) -> int:
+    require("rllib", needs="lagav train-rllib needs")  # before training.rllib_train imports them
+    from lagav_env.training.rllib_train import main as rllib_main
+
+    return rllib_main(args.rest)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["train"]:  # its own parser, options and help included
         return run("lagav train", lambda: _train(argparse.Namespace(rest=argv[1:])))
+    if argv[:1] == ["train-rllib"]:
+        return run("lagav train-rllib", lambda: _train_rllib(argparse.Namespace(rest=argv[1:])))
     args = build_parser().parse_args(argv)
     return run(f"lagav {args.command}", lambda: args.func(args))
 
