@@ -23,7 +23,7 @@ the journal lacks, an episode being its (scenario, shield, policy, seed): the re
 one an uninterrupted run writes, and a resumed run may add policies, shields, scenarios or
 episodes. It refuses a journal whose episodes ran with other ``--set``, ``--max-cycles`` or
 ``--shield-option`` values (:data:`SETTINGS`). The table, its CSV, the plot and ``episodes.csv``
-are written to a temporary file and renamed over the old one (:func:`write_atomically`), so they
+are written to a temporary file and renamed over the old one (:mod:`lagav_env._atomic`), so they
 are never left half-written.
 
 Columns of the table (:data:`COLUMNS`):
@@ -78,6 +78,7 @@ from typing import Any
 
 import numpy as np
 
+from lagav_env._atomic import atomic_write
 from lagav_env._cli_checks import (
     Interrupted,
     Parser,
@@ -337,18 +338,6 @@ def plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     axes[0].set_yticks(y, labels)
     axes[0].invert_yaxis()
     fig.savefig(path, dpi=DPI)
-
-
-def write_atomically(path: Path, write: Callable[[Path], Any]) -> None:
-    """``write(part)`` into a temporary file beside ``path``, then ``os.replace`` it onto ``path``: a
-    kill at any moment leaves the old file or the new one, never a truncated one."""
-    part = path.with_name(f".{path.stem}.part{path.suffix}")
-    try:
-        write(part)
-        os.replace(part, path)
-    except BaseException:
-        part.unlink(missing_ok=True)
-        raise
 
 
 def _ignore_interrupts() -> None:
@@ -637,15 +626,15 @@ def _table(rows: list[Row], owners: list[Row], results: Mapping[int, dict[str, A
 def write_outputs(
     rows: Sequence[Mapping[str, Any]], episodes: Sequence[Mapping[str, Any]], out: Path, header: str = ""
 ) -> list[Path]:
-    """Write :data:`OUTPUTS` into ``out``, each by :func:`write_atomically`: the table as Markdown
-    (after ``header``) and CSV, its plot, and one CSV line per episode (empty if every combination
-    was skipped)."""
+    """Write :data:`OUTPUTS` into ``out``, each whole or not at all (:mod:`lagav_env._atomic`): the
+    table as Markdown (after ``header``) and CSV, its plot, and one CSV line per episode (empty if
+    every combination was skipped)."""
     out.mkdir(parents=True, exist_ok=True)
     md, table_csv, png, episodes_csv = (out / name for name in OUTPUTS)
-    write_atomically(md, lambda p: p.write_text((header + "\n\n" if header else "") + markdown_table(rows)))
-    write_atomically(table_csv, lambda p: write_csv(rows, p, [k for k, _ in COLUMNS]))
-    write_atomically(png, lambda p: plot(rows, p))
-    write_atomically(episodes_csv, lambda p: write_csv(episodes, p) if episodes else p.write_text(""))
+    atomic_write(md, lambda p: p.write_text((header + "\n\n" if header else "") + markdown_table(rows)))
+    atomic_write(table_csv, lambda p: write_csv(rows, p, [k for k, _ in COLUMNS]))
+    atomic_write(png, lambda p: plot(rows, p))
+    atomic_write(episodes_csv, lambda p: write_csv(episodes, p) if episodes else p.write_text(""))
     return [md, table_csv, png, episodes_csv]
 
 

@@ -1,16 +1,20 @@
 """What a run records besides PPO's own logs: collisions and arrivals, throughput, checkpoints, evaluation.
 
 All of them act at rollout boundaries (``on_rollout_start`` / ``on_rollout_end``), where the model
-has been updated on every rollout so far; a checkpoint taken there loses nothing on resume but the
-episodes in progress.
+has been updated on every rollout so far: a checkpoint taken there holds everything the run's next
+step depends on, so a resumed run goes on exactly as if it had not stopped.
+
+Every file is written whole or not at all (:mod:`lagav_env._atomic`): a kill at any moment
+leaves each file old or new, never torn, and at most a stray ``.<stem>.<pid>.tmp<suffix>`` that
+:func:`remove_partial` clears.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
-import os
 import shutil
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -22,10 +26,22 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from tqdm import tqdm
 
+from lagav_env._atomic import TMP, atomic_write_text
+
 CHECKPOINTS = "checkpoints"
 LATEST = "latest"
 STATE_FILE = "state.json"
 SAFETY_CSV = "safety.csv"
+
+
+def remove_partial(out: Path) -> None:
+    """Delete what an interrupted write left in a run folder: ``.*.tmp*`` files and checkpoint folders."""
+    for folder in (out, out / CHECKPOINTS):
+        for path in folder.glob(f".*{TMP}*"):
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
 
 
 def agent_infos(info: Mapping[str, Any]) -> Iterable[Mapping[str, Any]]:
@@ -72,17 +88,19 @@ class SafetyCounts:
 class SafetyTracker:
     """Collisions and arrivals of ``copies`` swarms stepped side by side, in total and per window."""
 
-    def __init__(self, copies: int, total: SafetyCounts | None = None):
+    def __init__(
+        self, copies: int, total: SafetyCounts | None = None, collided: Sequence[bool] | None = None
+    ):
         self.total = total or SafetyCounts()
         self.window = SafetyCounts()
-        self._collided = np.zeros(copies, dtype=bool)
+        self.collided = np.zeros(copies, dtype=bool) if collided is None else np.array(collided, dtype=bool)
 
     def step(self, copy: int, infos: Sequence[Mapping[str, Any]], done: bool) -> None:
         """One environment step of swarm ``copy``: its agents' infos, and whether the episode ended."""
         hits = sum(info["cost"] > 0 for info in infos)
         active = sum(bool(info.get("shield_active", False)) for info in infos)
         nearest = min(info["min_distance"] for info in infos)
-        self._collided[copy] |= hits > 0
+        self.collided[copy] |= hits > 0
         for counts in (self.total, self.window):
             counts.env_steps += 1
             counts.agent_steps += len(infos)
@@ -91,10 +109,10 @@ class SafetyTracker:
             counts.min_distance = min(counts.min_distance, nearest)
             if done:
                 counts.episodes += 1
-                counts.collision_episodes += int(self._collided[copy])
+                counts.collision_episodes += int(self.collided[copy])
                 counts.successes += int(all(info["arrived"] for info in infos))
         if done:
-            self._collided[copy] = False
+            self.collided[copy] = False
 
     def take_window(self) -> SafetyCounts:
         """The counts since the last call; starts a new window."""
@@ -106,7 +124,9 @@ class SafetyCallback(BaseCallback):
     """Tracks collisions during training; logs them to TensorBoard (``safety/*``) and ``safety.csv``.
 
     ``safety.csv`` has one row per rollout with the running totals of :class:`SafetyCounts` and the
-    smallest inter-agent distance of that rollout; on resume, the rows after the checkpoint go.
+    smallest inter-agent distance of that rollout; it is rewritten whole (:mod:`lagav_env._atomic`)
+    at every rollout's end. On resume, the rows after the checkpoint go. ``total`` and ``collided``
+    (which copies' episodes in progress had a collision) continue a resumed run's counts.
     """
 
     COLUMNS = (
@@ -116,24 +136,34 @@ class SafetyCallback(BaseCallback):
     )
 
     def __init__(
-        self, out: Path, slots_per_env: int, copies: int, shielded: bool, total: SafetyCounts | None = None
+        self,
+        out: Path,
+        slots_per_env: int,
+        copies: int,
+        shielded: bool,
+        total: SafetyCounts | None = None,
+        collided: Sequence[bool] | None = None,
     ):
         super().__init__()
-        self.tracker = SafetyTracker(copies, total)
+        self.tracker = SafetyTracker(copies, total, collided)
         self.slots = slots_per_env
         self.shielded = shielded
         self.csv_path = out / SAFETY_CSV
+        self.rows: list[Mapping[str, Any]] = []
 
     def start_csv(self, keep_until: int | None) -> None:
         """Create ``safety.csv``, or keep the rows of a resumed run up to timestep ``keep_until``."""
-        rows = []
         if keep_until is not None and self.csv_path.exists():
             with self.csv_path.open(newline="") as f:
-                rows = [row for row in csv.DictReader(f) if int(row["timesteps"]) <= keep_until]
-        with self.csv_path.open("w", newline="") as f:
-            writer = csv.DictWriter(f, self.COLUMNS)
-            writer.writeheader()
-            writer.writerows(rows)
+                self.rows = [row for row in csv.DictReader(f) if int(row["timesteps"]) <= keep_until]
+        self._write_csv()
+
+    def _write_csv(self) -> None:
+        text = io.StringIO(newline="")
+        writer = csv.DictWriter(text, self.COLUMNS)
+        writer.writeheader()
+        writer.writerows(self.rows)
+        atomic_write_text(self.csv_path, text.getvalue())
 
     def _on_step(self) -> bool:
         infos, dones = self.locals["infos"], self.locals["dones"]
@@ -155,8 +185,8 @@ class SafetyCallback(BaseCallback):
             self.logger.record("shield/active_rate", rates["shield_active_rate"])
         self.logger.record("safety/min_distance", window.min_distance)
         row = {"timesteps": self.num_timesteps, **total.as_dict(), "min_distance": window.min_distance}
-        with self.csv_path.open("a", newline="") as f:
-            csv.DictWriter(f, self.COLUMNS).writerow(row)
+        self.rows.append(row)
+        self._write_csv()
 
 
 class ThroughputCallback(BaseCallback):
@@ -205,21 +235,22 @@ def save_checkpoint(
 ) -> Path:
     """Write ``checkpoints/step_<timesteps>`` (``save(folder)``, ``state.json``) and point ``latest`` at it.
 
-    The folder is written under a temporary name and renamed, and ``latest`` is replaced
-    atomically, so an interruption at any point leaves the previous checkpoint in force.
+    The folder is filled under a temporary name and renamed, then ``latest`` (the manifest) is
+    replaced atomically, last: an interruption at any point leaves the previous checkpoint in
+    force, complete. A ``step_<timesteps>`` already there is a leftover of an interrupted run
+    written after its ``latest`` (a checkpoint is only ever written past ``latest``), so it goes.
     """
     root = out / CHECKPOINTS
     name = f"step_{timesteps:012d}"
-    tmp = root / f".{name}.tmp"
+    tmp = root / f".{name}{TMP}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     save(tmp)
-    (tmp / STATE_FILE).write_text(json.dumps({"timesteps": timesteps, **state}, indent=2))
+    atomic_write_text(tmp / STATE_FILE, json.dumps({"timesteps": timesteps, **state}, indent=2))
     final = root / name
     shutil.rmtree(final, ignore_errors=True)
     tmp.rename(final)
-    (root / f".{LATEST}.tmp").write_text(name)
-    os.replace(root / f".{LATEST}.tmp", root / LATEST)
+    atomic_write_text(root / LATEST, name)
     return final
 
 

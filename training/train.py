@@ -16,9 +16,10 @@ The out folder (default ``runs/<config name>``):
 ``model.zip``, ``vecnormalize.pkl``  the final model, carrying its policy spec (layout, shield,
                                      spaces, configuration), and its normalisation statistics;
                                      :func:`lagav_env.training.load_policy` reads them
-``checkpoints/step_<t>/``            the same files plus ``state.json`` every
-                                     ``run.checkpoint_every`` timesteps and at the end;
-                                     ``checkpoints/latest`` names the last complete one
+``checkpoints/step_<t>/``            the same files plus ``state.json`` (counters) and
+                                     ``resume.pkl`` (the environments mid-episode, the random
+                                     generators) every ``run.checkpoint_every`` timesteps and at
+                                     the end; ``checkpoints/latest`` names the last complete one
 ``safety.csv``, ``summary.json``     collisions (agent-steps with ``info["cost"] > 0``),
                                      episodes with a collision, successes; per rollout, and the
                                      run's totals with its throughput
@@ -27,10 +28,17 @@ The out folder (default ``runs/<config name>``):
 ==================================== ==========================================================
 
 ``--resume`` continues the run in ``--out`` from its last checkpoint to ``run.total_timesteps``
-(which alone may be raised; every other key must match the saved configuration): the model with
-its optimiser, the normalisation statistics and the counters are restored; the episodes in
-progress at the checkpoint start anew. Same configuration and seed give the same parameters on
-the same machine (torch uses ``run.torch_threads`` threads; 1 is the fastest for these small nets).
+(which alone may be raised; every other key must match the saved configuration). A checkpoint is
+taken between two rollouts and holds all the run's state there: the model with its optimiser, the
+normalisation statistics with reward normalisation's running returns, the environments with the
+episodes in progress, the random generators of torch, NumPy and Python, and the counters. A run
+killed at any moment and resumed thus ends with the parameters, ``safety.csv`` and counters of
+the run that was never stopped; only the work since the checkpoint is done twice. Every file is
+written whole or not at all (see :mod:`lagav_env.training.callbacks`); TensorBoard's event files
+are the exception, appended to as they go (a torn last record is skipped by TensorBoard's reader,
+and the steps replayed after a resume appear twice). Same configuration and seed give the same
+parameters on the same machine (torch uses ``run.torch_threads`` threads; 1 is the fastest for
+these small nets).
 """
 
 from __future__ import annotations
@@ -38,19 +46,23 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import pickle
+import random
 import shlex
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import LinearSchedule
-from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
+from lagav_env._atomic import atomic_write, atomic_write_text
 from lagav_env._cli_checks import Interrupted, Parser, out_folder, plain, run
 
 from .callbacks import (
@@ -62,6 +74,7 @@ from .callbacks import (
     SafetyCounts,
     ThroughputCallback,
     latest_checkpoint,
+    remove_partial,
     save_checkpoint,
 )
 from .config import RESUMABLE, ConfigError, apply_set, check_rollout, differences, load, resolve
@@ -70,6 +83,7 @@ from .policy import MODEL_FILE, NORMALIZER_FILE, TrainedPolicy
 
 CONFIG_FILE = "config.json"
 SUMMARY_FILE = "summary.json"
+RESUME_FILE = "resume.pkl"
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 
 
@@ -112,6 +126,37 @@ def _check_out(out: Path, cfg: dict, resume: bool) -> Path | None:
     return latest_checkpoint(out)
 
 
+def _resume_state(base: VecEnv, monitor: VecMonitor, normalizer: VecNormalize | None) -> dict[str, Any]:
+    """What a checkpoint needs besides the model and the statistics to go on exactly: the environments
+    (the base VecEnv, episodes in progress), the monitor's episode counters, reward normalisation's
+    running returns (``VecNormalize`` does not pickle them) and the global random generators."""
+    return {
+        "venv": base,
+        "monitor": (monitor.episode_returns, monitor.episode_lengths, monitor.episode_count),
+        "returns": None if normalizer is None else normalizer.returns,
+        # SB3 shuffles minibatches with NumPy's legacy global generator, hence get_state
+        "rng": (torch.get_rng_state(), np.random.get_state(), random.getstate()),  # noqa: NPY002
+    }
+
+
+def _load_resume_state(checkpoint: Path) -> dict[str, Any]:
+    file = checkpoint / RESUME_FILE
+    if not file.is_file():
+        raise ConfigError(
+            f"--resume: {checkpoint} has no {RESUME_FILE} (an older lagav_env wrote it) and cannot be "
+            "continued exactly; start the run again in another --out"
+        )
+    with file.open("rb") as f:
+        return pickle.load(f)
+
+
+def _set_rng(states: tuple) -> None:
+    torch_state, numpy_state, python_state = states
+    torch.set_rng_state(torch_state)
+    np.random.set_state(numpy_state)  # noqa: NPY002 (SB3 draws from the legacy global generator)
+    random.setstate(python_state)
+
+
 def _finite_or_none(d: Mapping[str, Any]) -> dict[str, Any]:
     return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in d.items()}
 
@@ -139,24 +184,30 @@ def train(
         return json.loads((out / SUMMARY_FILE).read_text())
 
     torch.set_num_threads(run["torch_threads"])
-    venv = make_vec_env(cfg["env"], run["n_envs"])
-    slots = slots_per_env(venv)
+    resumed = _load_resume_state(checkpoint) if checkpoint else None
+    base = resumed["venv"] if resumed else make_vec_env(cfg["env"], run["n_envs"])
+    slots = slots_per_env(base)
     check_rollout(cfg, slots)
     spec = {
-        **describe(parallel_of(venv.envs[0]), cfg["env"]["view"]),
+        **describe(parallel_of(base.envs[0]), cfg["env"]["view"]),
         "normalize_obs": run["normalize_obs"],
         "config": cfg,
     }
+    if out.exists():
+        remove_partial(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / CONFIG_FILE).write_text(json.dumps(cfg, indent=2))
+    atomic_write_text(out / CONFIG_FILE, json.dumps(cfg, indent=2))
 
-    venv = VecMonitor(venv)
+    venv = monitor = VecMonitor(base)
     normalize = run["normalize_obs"] or run["normalize_reward"]
     if checkpoint:
+        monitor.episode_returns, monitor.episode_lengths, monitor.episode_count = resumed["monitor"]
         if normalize:
             venv = VecNormalize.load(str(checkpoint / NORMALIZER_FILE), venv)
-        model = PPO.load(checkpoint / MODEL_FILE, env=venv, device="cpu")
-        model.set_random_seed(run["seed"] + model.num_timesteps)
+            venv.returns = resumed["returns"]
+        # seed=None: no reseeding (of torch, of the environments' next reset); the states come below
+        model = PPO.load(checkpoint / MODEL_FILE, env=venv, device="cpu", force_reset=False, seed=None)
+        model.seed = run["seed"]
     else:
         if normalize:
             venv = VecNormalize(
@@ -171,23 +222,33 @@ def train(
     normalizer = model.get_vec_normalize_env()
 
     def save(folder: Path) -> None:
-        model.save(folder / MODEL_FILE)
+        atomic_write(folder / MODEL_FILE, model.save)
         if normalizer is not None:
-            normalizer.save(str(folder / NORMALIZER_FILE))
+            atomic_write(folder / NORMALIZER_FILE, lambda tmp: tmp.write_bytes(pickle.dumps(normalizer)))
+
+    def save_all(folder: Path) -> None:
+        save(folder)
+        everything = _resume_state(base, monitor, normalizer)
+        atomic_write(folder / RESUME_FILE, lambda tmp: tmp.write_bytes(pickle.dumps(everything)))
 
     copies = run["n_envs"]
     prior = SafetyCounts.from_dict(state["safety"]) if state else None
-    safety = SafetyCallback(out, slots, copies, cfg["env"]["shield"] != "none", prior)
+    shielded = cfg["env"]["shield"] != "none"
+    safety = SafetyCallback(out, slots, copies, shielded, prior, state["collided"] if state else None)
     safety.start_csv(state["timesteps"] if state else None)
     throughput = ThroughputCallback(copies)
     prior_elapsed = state["elapsed_s"] if state else 0.0
 
     def run_state() -> dict[str, Any]:
-        return {"safety": safety.tracker.total.as_dict(), "elapsed_s": prior_elapsed + throughput.elapsed}
+        return {
+            "safety": safety.tracker.total.as_dict(),
+            "collided": safety.tracker.collided.tolist(),
+            "elapsed_s": prior_elapsed + throughput.elapsed,
+        }
 
     own: list[BaseCallback] = [safety, throughput]
     if run["checkpoint_every"]:
-        own.append(CheckpointCallback(out, run["checkpoint_every"], save, run_state))
+        own.append(CheckpointCallback(out, run["checkpoint_every"], save_all, run_state))
     if run["eval_every"]:
         obs_norm = normalizer.normalize_obs if normalizer is not None and run["normalize_obs"] else None
         agents = list(spec["agents"])
@@ -205,33 +266,36 @@ def train(
     )
     if progress is not None:
         own.append(progress)
+    if resumed:
+        _set_rng(resumed["rng"])  # last: building the callbacks' envs must not move them
     try:
         model.learn(
             total_timesteps=run["total_timesteps"] - model.num_timesteps,
             callback=CallbackList([*own, *callbacks]),
             reset_num_timesteps=False,
         )
+        totals = safety.tracker.total
+        summary = _finite_or_none(
+            {
+                "view": cfg["env"]["view"],
+                "shield": cfg["env"]["shield"],
+                "timesteps": model.num_timesteps,
+                "resumed_from": state["timesteps"] if state else None,
+                **totals.as_dict(),
+                **totals.rates(),
+                **throughput.summary(),
+                "elapsed_s": prior_elapsed + throughput.elapsed,
+            }
+        )
+        # the final checkpoint last: until it is in place, --resume redoes (and rewrites) all this
+        save(out)
+        atomic_write_text(out / SUMMARY_FILE, json.dumps(summary, indent=2))
+        save_checkpoint(out, save_all, run_state(), model.num_timesteps)
     finally:
         if progress is not None:
             progress.close()
         model.logger.close()
         venv.close()
-    save(out)
-    totals = safety.tracker.total
-    summary = _finite_or_none(
-        {
-            "view": cfg["env"]["view"],
-            "shield": cfg["env"]["shield"],
-            "timesteps": model.num_timesteps,
-            "resumed_from": state["timesteps"] if state else None,
-            **totals.as_dict(),
-            **totals.rates(),
-            **throughput.summary(),
-            "elapsed_s": prior_elapsed + throughput.elapsed,
-        }
-    )
-    (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
-    save_checkpoint(out, save, run_state(), model.num_timesteps)
     if not quiet:
         print(
             f"trained {summary['timesteps']} timesteps ({summary['env_steps_per_s']:.0f} env steps/s); "

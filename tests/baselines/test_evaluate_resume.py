@@ -81,7 +81,7 @@ def test_a_killed_run_resumes_to_the_uninterrupted_table(tmp_path, reference, mo
     assert resume(out, monkeypatch) == TOTAL - recorded
     assert outputs(out) == reference
     assert_journal_complete(out / ev.JOURNAL)
-    assert not [p.name for p in out.iterdir() if ".part" in p.name]
+    assert not [p.name for p in out.iterdir() if p.name.endswith(".tmp")]
 
 
 def test_ctrl_c_says_what_it_kept_and_the_run_resumes_to_the_uninterrupted_table(
