@@ -49,8 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from lagav_env._cli_checks import Parser, UsageError, integer, out_folder, plain
-from lagav_env._cli_checks import run as run_cli
+from lagav_env._cli_checks import UsageError, entry_point, integer, out_folder
 from lagav_env.baselines.adversarial import CentroidAdversary, NearestNeighbourAdversary, RandomAdversary
 from lagav_env.baselines.common import ActionDict, Baseline, ObsDict
 from lagav_env.baselines.evaluate import _ignore_interrupts, make_env
@@ -671,10 +670,7 @@ def run(args: Any) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: ``python -m lagav_env.baselines.campaign`` (the same as ``lagav campaign``)."""
-    parser = Parser(prog="lagav campaign", description=plain(__doc__.split("\n")[0]))
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    return run_cli("lagav campaign", lambda: run(args))
+    return entry_point("lagav campaign", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

@@ -81,15 +81,13 @@ import numpy as np
 from lagav_env._atomic import atomic_write
 from lagav_env._cli_checks import (
     Interrupted,
-    Parser,
     UsageError,
+    entry_point,
     integer,
     out_folder,
     override,
-    plain,
     require,
 )
-from lagav_env._cli_checks import run as run_cli
 from lagav_env.baselines.common import Unsupported, read_observations
 from lagav_env.baselines.registry import POLICIES, check_policy_name, make_policy, require_policy
 from lagav_env.shield import MODE_ONLY_OPTIONS, SHIELD_MODES, CertificateWarning
@@ -764,10 +762,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: ``python -m lagav_env.baselines.evaluate`` (the same as ``lagav evaluate``)."""
-    parser = Parser(prog="lagav evaluate", description=plain(__doc__.split("\n")[0]))
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    return run_cli("lagav evaluate", lambda: run(args))
+    return entry_point("lagav evaluate", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

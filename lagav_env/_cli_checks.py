@@ -174,6 +174,17 @@ def run(prog: str, command: Callable[[], int]) -> int:
         return fail(prog, f"{err.strerror or err}: {err.filename}" if err.filename else err)
 
 
+def entry_point(
+    prog: str, doc: str, add_arguments: Callable, command: Callable, argv: list[str] | None
+) -> int:
+    """A module's ``main``: parse ``argv`` with the options ``add_arguments(parser)`` adds (the
+    description is ``doc``'s first line), then ``command(args)`` through :func:`run`."""
+    parser = Parser(prog=prog, description=plain(doc.split("\n")[0]))
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    return run(prog, lambda: command(args))
+
+
 def override(text: str) -> tuple[str, object]:
     """``KEY=VALUE`` (``--set``): VALUE as JSON where it parses (``N=6``, ``mu=[1, 2]``), else the
     plain string (``packing=valid``)."""
