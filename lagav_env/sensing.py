@@ -18,40 +18,75 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
+from lagav_env.neighbors import distance, gather, grid_for
+
 
 @njit(cache=True)
 def sense_neighbors(q, v, R, rel_pos, rel_vel, mask):
     """Fill ``rel_pos``, ``rel_vel`` (N, K, n) and ``mask`` (N, K) with each agent's nearest ``K``
-    neighbours within ``R`` (``q_j - q_i``, ``v_j - v_i``), nearest first; empty slots are zero.
+    neighbours within ``R`` (``q_j - q_i``, ``v_j - v_i``), nearest first, equal distances in index
+    order; empty slots are zero. Takes the cell list or all pairs by swarm size
+    (:mod:`lagav_env.neighbors`), with the same result.
 
     Returns the number of agents within ``R`` of each agent, (N,), which may exceed ``K``.
     """
+    return sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid_for(q, R))
+
+
+@njit(cache=True)
+def sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid):
+    """:func:`sense_neighbors` over the cell list ``grid`` (:func:`lagav_env.neighbors.build_grid`
+    of radius ``>= R``), or over all pairs when ``grid`` is :func:`lagav_env.neighbors.empty_grid`."""
     N, n = q.shape
     K = mask.shape[1]
     rel_pos[:] = 0.0
     rel_vel[:] = 0.0
     mask[:] = 0.0
     in_range = np.zeros(N, dtype=np.int64)
-    dist = np.empty(N)
+    cand = np.empty(N, dtype=np.int64)
+    top_d = np.empty(K)
+    top_j = np.empty(K, dtype=np.int64)
+    cells = grid[1] >= R
     for i in range(N):
-        for j in range(N):
-            d = 0.0
-            for k in range(n):
-                d += (q[j, k] - q[i, k]) ** 2
-            dist[j] = np.sqrt(d) if j != i else np.inf
-        order = np.argsort(dist)
-        for slot in range(min(K, N - 1)):
-            j = order[slot]
-            if dist[j] > R:
-                break
+        if cells:
+            m = gather(grid, i, 1, False, cand)
+        else:
+            m = 0
+            for j in range(N):
+                if j != i:
+                    cand[m] = j
+                    m += 1
+        filled = 0
+        for a in range(m):
+            j = cand[a]
+            d = distance(q, i, j)
+            if d <= R:
+                in_range[i] += 1
+                filled = _keep_nearest(d, j, top_d, top_j, filled)
+        for slot in range(filled):
+            j = top_j[slot]
             mask[i, slot] = 1.0
             for k in range(n):
                 rel_pos[i, slot, k] = q[j, k] - q[i, k]
                 rel_vel[i, slot, k] = v[j, k] - v[i, k]
-        for j in range(N):
-            if dist[j] <= R:
-                in_range[i] += 1
     return in_range
+
+
+@njit(cache=True)
+def _keep_nearest(d, j, top_d, top_j, filled):
+    """Insert ``(d, j)`` into the ``filled`` smallest pairs kept in ``top_d, top_j`` (ordered by
+    distance, then index; at most their length); returns the new count."""
+    K = top_d.shape[0]
+    t = filled
+    while t > 0 and (top_d[t - 1] > d or (top_d[t - 1] == d and top_j[t - 1] > j)):
+        if t < K:
+            top_d[t] = top_d[t - 1]
+            top_j[t] = top_j[t - 1]
+        t -= 1
+    if t < K:
+        top_d[t] = d
+        top_j[t] = j
+    return min(filled + 1, K)
 
 
 @dataclass(frozen=True)

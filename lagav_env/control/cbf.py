@@ -91,6 +91,8 @@ import math
 import numpy as np
 from numba import njit
 
+from lagav_env.neighbors import grid_for, within
+
 #: Feasibility tolerance of the QP, in units of mu (the variables are ``x = u / mu``).
 QP_TOL = 1e-9
 #: Smallest pivot accepted when solving a Gram system (unit rows): below it the subset is dependent.
@@ -403,20 +405,19 @@ def cbf_forces(q, v, u_ext, mu, mass, R, Ds, gamma, dt, u_out, status, G, c, kee
     dp = work[0, :n]  # rows 0..3 are free between the QPs
     dv = work[1, :n]
     h_min = math.inf
+    grid = grid_for(q, R)
+    nbrs = np.empty(N, dtype=np.int64)
     for i in range(N):
         m = 0
         inside = False
         alpha_i = mu[i] / mass[i]
-        for j in range(N):
-            if j == i:
-                continue
+        for a in range(within(q, i, R, grid, nbrs)):  # ascending j, as the all-pairs loop
+            j = nbrs[a]
             d = 0.0
             for k in range(n):
                 dp[k] = q[i, k] - q[j, k]
                 d += dp[k] * dp[k]
             d = math.sqrt(d)
-            if d >= R:
-                continue
             for k in range(n):
                 dv[k] = v[i, k] - v[j, k]
             A = alpha_i + mu[j] / mass[j]

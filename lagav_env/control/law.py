@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from lagav_env.control.avoidance import avoidance_scale, avoidance_value
 from lagav_env.control.objective import objective_scale, objective_value
+from lagav_env.neighbors import distance, gather, grid_for, ring_nearest, sort_ascending
 from lagav_env.vehicles import kinetic_energy
 
 
@@ -24,34 +26,81 @@ from lagav_env.vehicles import kinetic_energy
 def avoidance_sum(q, R, h, r, grad_sum, nearest, close):
     """``grad_sum[i] = sum_j dV^a_ij/dq_i`` (eq. 9 without ``-mubar``) over all pairs within R.
 
-    Also fills ``nearest[i]``, the distance from agent i to its nearest other agent, and
-    ``close[i]``, how many others are within ``r`` of it (inside its avoidance region).
-    Returns the sum of ``V^a`` over pairs (each pair once).
+    Also fills ``nearest[i]``, the distance from agent i to its nearest other agent (at any
+    distance; ``inf`` alone), and ``close[i]``, how many others are within ``r`` of it (inside its
+    avoidance region). Returns the sum of ``V^a`` over pairs (each pair once). Takes the cell list
+    or the all-pairs loop by swarm size (:mod:`lagav_env.neighbors`); both give the same bits.
     """
-    N, n = q.shape
+    grid = grid_for(q, max(R, r))
+    if grid[1] > 0.0:
+        return avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid)
+    return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close)
+
+
+@njit(cache=True)
+def avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close):
+    """:func:`avoidance_sum` by the all-pairs loop: pairs ``i < j`` in lexicographic order."""
+    N = q.shape[0]
     grad_sum[:] = 0.0
     nearest[:] = math.inf
     close[:] = 0
     pair_sum = 0.0
     for i in range(N):
         for j in range(i + 1, N):
-            d = 0.0
-            for k in range(n):
-                d += (q[i, k] - q[j, k]) ** 2
-            d = math.sqrt(d)
+            d = distance(q, i, j)
             nearest[i] = min(nearest[i], d)
             nearest[j] = min(nearest[j], d)
             if d <= r:
                 close[i] += 1
                 close[j] += 1
             if d < R:
-                pair_sum += avoidance_value(d, R, h)
-                scale = avoidance_scale(d, R, h)  # eq. (11)
-                for k in range(n):
-                    g = scale * (q[i, k] - q[j, k])
-                    grad_sum[i, k] += g
-                    grad_sum[j, k] -= g
+                pair_sum += _add_pair(q, i, j, d, R, h, grad_sum)
     return pair_sum
+
+
+@njit(cache=True)
+def avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid):
+    """:func:`avoidance_sum` over the cell list ``grid`` (:func:`lagav_env.neighbors.build_grid` of
+    radius ``>= max(R, r)``): the pairs within R are summed in the all-pairs loop's order, so the
+    results are bitwise those of :func:`avoidance_sum_pairs`; ``nearest`` is exact at any distance
+    (:func:`lagav_env.neighbors.ring_nearest`)."""
+    N = q.shape[0]
+    grad_sum[:] = 0.0
+    cand = np.empty(N, dtype=np.int64)
+    later = np.empty(N, dtype=np.int64)
+    reach = grid[1]
+    pair_sum = 0.0
+    for i in range(N):
+        best = math.inf
+        close[i] = 0
+        m = 0
+        for a in range(gather(grid, i, 1, False, cand)):
+            j = cand[a]
+            d = distance(q, i, j)
+            best = min(best, d)
+            if d <= r:
+                close[i] += 1
+            if j > i and d < R:
+                later[m] = j
+                m += 1
+        nearest[i] = best if best <= reach else ring_nearest(q, i, grid, best, cand)
+        sort_ascending(later, m)
+        for a in range(m):
+            j = later[a]
+            pair_sum += _add_pair(q, i, j, distance(q, i, j), R, h, grad_sum)
+    return pair_sum
+
+
+@njit(cache=True)
+def _add_pair(q, i, j, d, R, h, grad_sum):
+    """Add the pair's eq. (11) gradient to ``grad_sum[i]`` and its negative to ``grad_sum[j]``;
+    returns its ``V^a`` (eq. 10)."""
+    scale = avoidance_scale(d, R, h)  # eq. (11)
+    for k in range(q.shape[1]):
+        g = scale * (q[i, k] - q[j, k])
+        grad_sum[i, k] += g
+        grad_sum[j, k] -= g
+    return avoidance_value(d, R, h)
 
 
 @njit(cache=True)

@@ -1,0 +1,227 @@
+"""Neighbour search: the agents within a radius of each agent, by a cell list or all pairs.
+
+The all-pairs loops cost ``O(N^2)`` and are the faster path for small swarms. The cell list sorts
+the agents (a counting sort, ``O(N + cells)``) into a uniform grid over their bounding box whose
+cells are cubes of side ``s >= (1 + SLACK) R``; every agent within ``R`` of agent i then lies in the
+``3^n`` block of cells around i's cell, so a round of radius queries costs ``O(N)`` at bounded
+density. The grid has at most ``CELLS_PER_AGENT N + 8`` cells (a sparse or huge swarm gets wider
+cells), so its memory and build stay ``O(N)``. Cells keep their agents in ascending index order.
+
+Exactness. A query returns the same agents, and the same distance bits (``sqrt`` of the summed
+squared coordinate differences), as the all-pairs loop; callers that sum over neighbours sort them
+by index first and so add in the all-pairs order. The cell index ``floor((q - lo) / s)`` is
+monotone in ``q``; a difference ``|dq| <= k R`` spans at most ``k`` cells, with the ``SLACK`` of the
+cell side covering the rounding of the index (of order ``1e-16`` cells per cell of the grid). So the
+block of cells within Chebyshev distance ``k`` of i's cell holds every agent within ``k R_c``
+(``R_c = s / (1 + SLACK)``, the grid's *reach*), and :func:`ring_nearest` finds the exact nearest
+agent at any distance by widening the block one ring of cells at a time until the best distance
+found is within the block's reach (or the block covers the grid).
+
+The cell list needs finite coordinates, a radius ``0 < R < inf`` and ``n <= 3``; otherwise the
+callers take the all-pairs path (:func:`build_grid` reports it).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Swarms of fewer agents than ``CELL_LIST_MIN_N[n - 1]`` (n = 1, 2, 3 dimensions) use the all-pairs
+#: loops, which are faster there (measured crossover of the avoidance sum at the random preset's
+#: density: about 40 agents in 2-D, 100 in 3-D; the sensing query crosses over earlier).
+CELL_LIST_MIN_N = (40, 40, 96)
+#: Relative widening of the cells beyond the query radius (module docstring, exactness).
+SLACK = 1e-6
+#: The grid has at most ``CELLS_PER_AGENT * N + 8`` cells.
+CELLS_PER_AGENT = 4
+#: Neighbour lists up to this long are sorted by insertion, longer ones by ``ndarray.sort``.
+_INSERTION_MAX = 32
+
+
+@njit(cache=True)
+def use_cells(N, n):
+    """Whether a swarm of ``N`` agents in ``n`` dimensions takes the cell list (else all pairs)."""
+    return 1 <= n <= 3 and N >= CELL_LIST_MIN_N[n - 1]
+
+
+@njit(cache=True)
+def distance(q, i, j):
+    """``||q_i - q_j||`` summed in coordinate order, as every pair loop of the kernel computes it."""
+    d = 0.0
+    for k in range(q.shape[1]):
+        d += (q[i, k] - q[j, k]) ** 2
+    return math.sqrt(d)
+
+
+@njit(cache=True)
+def empty_grid():
+    """A grid that no query may use (reach 0): the all-pairs path's placeholder."""
+    return (
+        0.0,
+        0.0,
+        np.ones(3, dtype=np.int64),
+        np.zeros((0, 3), dtype=np.int64),
+        np.zeros(1, dtype=np.int64),
+        np.zeros(0, dtype=np.int64),
+        np.zeros(3),
+    )
+
+
+@njit(cache=True)
+def build_grid(q, R):
+    """Counting-sort the agents ``q`` (N, n) into cells of side ``s >= (1 + SLACK) R``.
+
+    Returns ``(s, reach, dims, coord, start, members, lo)``: ``dims`` (3,) cells per axis (1 beyond n),
+    ``coord`` (N, 3) each agent's cell, and cell ``c = x + dims_0 (y + dims_1 z)`` holds the agents
+    ``members[start[c]:start[c + 1]]`` in ascending order; ``lo`` (3,) is the grid's corner and
+    ``reach = s / (1 + SLACK)``. Returns
+    :func:`empty_grid` (reach 0) when a coordinate or the extent is not finite, ``R`` is not in
+    ``(0, inf)`` or ``n > 3``.
+    """
+    N, n = q.shape
+    if not (0.0 < R < math.inf) or n > 3 or N == 0:
+        return empty_grid()
+    lo = np.zeros(3)
+    ext = np.zeros(3)
+    for k in range(n):
+        a = math.inf
+        b = -math.inf
+        for i in range(N):
+            a = min(a, q[i, k])
+            b = max(b, q[i, k])
+        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(b - a)):
+            return empty_grid()
+        lo[k] = a
+        ext[k] = b - a
+    for i in range(N):
+        for k in range(n):
+            if not math.isfinite(q[i, k]):  # min/max may skip a NaN
+                return empty_grid()
+    cap = CELLS_PER_AGENT * N + 8
+    s = R * (1.0 + SLACK)
+    while True:
+        cells = 1.0
+        for k in range(n):
+            cells *= math.floor(ext[k] / s) + 1.0
+        if cells <= cap:
+            break
+        s *= max((cells / cap) ** (1.0 / n), 1.01)
+    dims = np.ones(3, dtype=np.int64)
+    for k in range(n):
+        dims[k] = int(ext[k] / s) + 1  # truncation is floor: ext >= 0
+    ncells = dims[0] * dims[1] * dims[2]
+    coord = np.zeros((N, 3), dtype=np.int64)
+    start = np.zeros(ncells + 1, dtype=np.int64)
+    cell_of = np.empty(N, dtype=np.int64)
+    for i in range(N):
+        for k in range(n):
+            coord[i, k] = min(int((q[i, k] - lo[k]) / s), dims[k] - 1)
+        c = coord[i, 0] + dims[0] * (coord[i, 1] + dims[1] * coord[i, 2])
+        cell_of[i] = c
+        start[c + 1] += 1
+    for c in range(ncells):
+        start[c + 1] += start[c]
+    members = np.empty(N, dtype=np.int64)
+    for i in range(N):  # start[c] walks to the end of cell c, then is shifted back
+        members[start[cell_of[i]]] = i
+        start[cell_of[i]] += 1
+    for c in range(ncells, 0, -1):
+        start[c] = start[c - 1]
+    start[0] = 0
+    return s, s / (1.0 + SLACK), dims, coord, start, members, lo
+
+
+@njit(cache=True)
+def gather(grid, i, k, shell, out):
+    """Write into ``out`` the agents other than ``i`` in the cells within Chebyshev distance ``k`` of
+    i's cell (only those at distance exactly ``k`` if ``shell``), cell by cell; returns how many."""
+    dims, coord, start, members = grid[2], grid[3], grid[4], grid[5]
+    cx, cy, cz = coord[i, 0], coord[i, 1], coord[i, 2]
+    m = 0
+    for z in range(max(cz - k, 0), min(cz + k + 1, dims[2])):
+        for y in range(max(cy - k, 0), min(cy + k + 1, dims[1])):
+            for x in range(max(cx - k, 0), min(cx + k + 1, dims[0])):
+                if shell and max(abs(x - cx), abs(y - cy), abs(z - cz)) < k:
+                    continue
+                c = x + dims[0] * (y + dims[1] * z)
+                for p in range(start[c], start[c + 1]):
+                    j = members[p]
+                    if j != i:
+                        out[m] = j
+                        m += 1
+    return m
+
+
+@njit(cache=True)
+def covered(q, i, grid, k):
+    """Radius about agent i within which every agent lies in the block of cells within Chebyshev
+    distance ``k`` of i's cell: the distance from ``q_i`` to the block's nearest face, in units of
+    the reach (``inf`` past a face on the grid's edge, beyond which there are no agents)."""
+    s, reach, dims, coord, lo = grid[0], grid[1], grid[2], grid[3], grid[6]
+    radius = math.inf
+    for a in range(q.shape[1]):
+        u = (q[i, a] - lo[a]) / s - coord[i, a]  # position in its cell, in [0, 1] up to rounding
+        if coord[i, a] - k > 0:
+            radius = min(radius, (u + k) * reach)
+        if coord[i, a] + k < dims[a] - 1:
+            radius = min(radius, (k + 1 - u) * reach)
+    return radius
+
+
+@njit(cache=True)
+def ring_nearest(q, i, grid, best, out):
+    """The exact distance from agent i to its nearest other agent, given ``best``, the least distance
+    to the agents of its ``3^n`` block: rings of cells farther out are searched until ``best`` is
+    within the searched block's :func:`covered` radius. ``out``: scratch (N,)."""
+    k = 1
+    while best > covered(q, i, grid, k):
+        k += 1
+        for a in range(gather(grid, i, k, True, out)):
+            best = min(best, distance(q, i, out[a]))
+    return best
+
+
+@njit(cache=True)
+def sort_ascending(a, m):
+    """Sort ``a[:m]`` in place (insertion sort for short lists)."""
+    if m > _INSERTION_MAX:
+        a[:m].sort()
+        return
+    for p in range(1, m):
+        x = a[p]
+        t = p
+        while t > 0 and a[t - 1] > x:
+            a[t] = a[t - 1]
+            t -= 1
+        a[t] = x
+
+
+@njit(cache=True)
+def within(q, i, R, grid, out):
+    """Write into ``out`` the agents ``j != i`` with ``||q_i - q_j|| < R``, ascending; returns how
+    many. Uses the cell list when ``grid`` has reach ``>= R``, else all pairs."""
+    m = 0
+    if grid[1] >= R:
+        for a in range(gather(grid, i, 1, False, out)):
+            j = out[a]
+            if distance(q, i, j) < R:
+                out[m] = j
+                m += 1
+        sort_ascending(out, m)
+        return m
+    for j in range(q.shape[0]):
+        if j != i and distance(q, i, j) < R:
+            out[m] = j
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def grid_for(q, R):
+    """:func:`build_grid` of radius ``R`` when the swarm takes the cell list (:func:`use_cells`),
+    else :func:`empty_grid`."""
+    if use_cells(q.shape[0], q.shape[1]):
+        return build_grid(q, R)
+    return empty_grid()

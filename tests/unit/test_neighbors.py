@@ -1,0 +1,151 @@
+"""The cell list against the all-pairs loops: same neighbours, slots, nearest distances, counts, forces."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from lagav_env.control.law import avoidance_sum, avoidance_sum_cells, avoidance_sum_pairs
+from lagav_env.neighbors import build_grid, empty_grid, within
+from lagav_env.sensing import sense_neighbors, sense_neighbors_on
+
+R, H, RMIN = 6.0, 4.0, 2.0
+
+
+def _swarm(seed, N, n, layout):
+    """A swarm of one of the layouts that stress the grid (all with pairs inside and beyond R)."""
+    rng = np.random.default_rng(seed)
+    side = 1.6 * R * N ** (1.0 / n)
+    if layout == "spread":
+        return rng.uniform(-side / 2, side / 2, (N, n))
+    if layout == "clustered":  # a few tight clusters far apart: crowded cells, empty cells, isolated agents
+        centres = rng.uniform(-5 * side, 5 * side, (3, n))
+        return centres[rng.integers(0, 3, N)] + rng.normal(0.0, R, (N, n))
+    if layout == "lattice":  # exact spacing R on the axes: pairs exactly R apart, agents on cell faces
+        m = int(np.ceil(N ** (1.0 / n)))
+        idx = np.stack(np.unravel_index(rng.choice(m**n, N, replace=False), (m,) * n), axis=1)
+        return idx * R + rng.integers(-3, 3) * R
+    if layout == "coincident":  # repeated positions (d = 0) and one cell holding many agents
+        base = rng.uniform(-R, R, (max(N // 4, 1), n))
+        return base[rng.integers(0, base.shape[0], N)]
+    if layout == "huge":  # far from the origin, the swarm small against its coordinates
+        return 1e12 + rng.uniform(-side / 2, side / 2, (N, n))
+    raise AssertionError(layout)
+
+
+layouts = st.sampled_from(["spread", "clustered", "lattice", "coincident", "huge"])
+swarms = dict(
+    seed=st.integers(0, 2**32 - 1), N=st.integers(2, 300), n=st.sampled_from([2, 3]), layout=layouts
+)
+
+
+def _dist(q):
+    d = np.sqrt(((q[:, None, :] - q[None, :, :]) ** 2).sum(-1))
+    np.fill_diagonal(d, np.inf)
+    return d
+
+
+def _avoidance(fn, q, *grid):
+    N, n = q.shape
+    grad, nearest, close = np.full((N, n), np.nan), np.full(N, np.nan), np.full(N, -1, dtype=np.int64)
+    pair_sum = fn(q, R, H, RMIN, grad, nearest, close, *grid)
+    return pair_sum, grad, nearest, close
+
+
+@settings(max_examples=60, deadline=None)
+@given(**swarms)
+def test_avoidance_cells_equal_all_pairs_bitwise(seed, N, n, layout):
+    """Pair sum, forces, nearest (at any distance) and close counts: identical bits on both paths."""
+    q = _swarm(seed, N, n, layout)
+    ref = _avoidance(avoidance_sum_pairs, q)
+    got = _avoidance(avoidance_sum_cells, q, build_grid(q, R))
+    assert got[0] == ref[0]
+    for a, b in zip(got[1:], ref[1:], strict=True):
+        np.testing.assert_array_equal(a, b)
+    d = _dist(q)
+    np.testing.assert_array_equal(ref[2], d.min(axis=1))  # nearest is exact, also beyond R
+    np.testing.assert_array_equal(ref[3], (d <= RMIN).sum(axis=1))
+    dispatched = _avoidance(avoidance_sum, q)
+    assert dispatched[0] == ref[0]
+    np.testing.assert_array_equal(dispatched[1], ref[1])
+
+
+@settings(max_examples=60, deadline=None)
+@given(**swarms, K=st.integers(0, 12))
+def test_sensed_slots_equal_all_pairs(seed, N, n, layout, K):
+    """Same slots in the same order (distance, then index) and the same in-range counts."""
+    q = _swarm(seed, N, n, layout)
+    v = np.random.default_rng(seed).normal(size=q.shape)
+    K = min(K, N - 1)
+    out = []
+    for grid in (empty_grid(), build_grid(q, R)):
+        rel_pos, rel_vel, mask = (
+            np.full((N, K, n), np.nan),
+            np.full((N, K, n), np.nan),
+            np.full((N, K), np.nan),
+        )
+        in_range = sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid)
+        out.append((in_range, rel_pos, rel_vel, mask))
+    for a, b in zip(*out, strict=True):
+        np.testing.assert_array_equal(a, b)
+    d = _dist(q)
+    in_range, rel_pos, _, mask = out[0]
+    np.testing.assert_array_equal(in_range, (d <= R).sum(axis=1))
+    for i in range(N):
+        order = np.lexsort((np.arange(N), d[i]))[: min(K, int(in_range[i]))]
+        np.testing.assert_array_equal(mask[i], np.arange(K) < order.size)
+        np.testing.assert_array_equal(rel_pos[i, : order.size], q[order] - q[i])
+    dispatched = np.zeros((N, K, n)), np.zeros((N, K, n)), np.zeros((N, K))
+    np.testing.assert_array_equal(sense_neighbors(q, v, R, *dispatched), in_range)
+    np.testing.assert_array_equal(dispatched[2], mask)
+
+
+@settings(max_examples=40, deadline=None)
+@given(**swarms)
+def test_within_lists_the_neighbours_ascending(seed, N, n, layout):
+    """The CBF-QP's neighbour lists: every j with d < R (so pairs exactly R apart are out), ascending."""
+    q = _swarm(seed, N, n, layout)
+    d = _dist(q)
+    grid = build_grid(q, R)
+    out = np.empty(N, dtype=np.int64)
+    for i in range(N):
+        m = within(q, i, R, grid, out)
+        np.testing.assert_array_equal(out[:m], np.flatnonzero(d[i] < R))
+
+
+def test_nearest_beyond_R_through_rings_and_edges():
+    """Agents with nobody within R: the ring search finds the exact nearest, far or across the grid."""
+    rng = np.random.default_rng(3)
+    q = np.concatenate(
+        [rng.uniform(0, 3 * R, (60, 2)), [[40 * R, 0.0], [40 * R, 7.5 * R], [-9 * R, 100 * R]]]
+    )
+    _, _, nearest, _ = _avoidance(avoidance_sum_cells, q, build_grid(q, R))
+    np.testing.assert_array_equal(nearest, _dist(q).min(axis=1))
+    assert nearest[-3] == nearest[-2] == 7.5 * R
+    assert nearest[-1] > 90 * R
+
+
+def test_pairs_exactly_R_apart():
+    """At d = R exactly the pair is sensed (d <= R) but exerts no avoidance force (V^a = 0 from R on)."""
+    q = np.array([[i * R, 0.0] for i in range(50)])
+    pair_sum, grad, nearest, _ = _avoidance(avoidance_sum_cells, q, build_grid(q, R))
+    assert pair_sum == 0.0
+    np.testing.assert_array_equal(grad, 0.0)
+    np.testing.assert_array_equal(nearest, R)
+    mask = np.zeros((50, 2))
+    in_range = sense_neighbors_on(q, q, R, np.zeros((50, 2, 2)), np.zeros((50, 2, 2)), mask, build_grid(q, R))
+    np.testing.assert_array_equal(in_range, [1] + [2] * 48 + [1])
+
+
+def test_grid_refuses_what_it_cannot_hold():
+    """Non-finite coordinates, radii outside (0, inf) and n > 3 give the empty grid: all pairs."""
+    q = np.random.default_rng(0).uniform(size=(50, 2))
+    assert build_grid(q, R)[1] > 0.0
+    for bad_q, bad_R in [(np.where(np.arange(50)[:, None] == 7, np.nan, q), R), (q, 0.0), (q, np.inf)]:
+        assert build_grid(bad_q, bad_R)[1] == 0.0
+    assert build_grid(np.zeros((50, 4)), R)[1] == 0.0
+    spread = np.array([[0.0, 0.0], [1e300, 1e300]] * 25)
+    grid = build_grid(spread, R)
+    assert grid[2].prod() <= 4 * 50 + 8  # a huge extent gets wide cells, not a huge grid
+    np.testing.assert_array_equal(_avoidance(avoidance_sum_cells, spread, grid)[2], 0.0)
