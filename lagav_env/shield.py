@@ -416,10 +416,13 @@ class ShieldedEnv(BaseParallelWrapper):
             a: np.concatenate([obs, extra[env.agent_name_mapping[a]].astype(np.float32)])
             for a, obs in observations.items()
         }
-        for obs in joined.values():
-            outside = (obs < self._obs_low) | (obs > self._obs_high)
-            if outside.any():
-                self._clip(obs, outside)
+        if self.shield_mode in ("setpoint", "tank"):  # only these bound the speeds
+            fast = np.abs(env._state.v).max(initial=0.0) > self.observation_bounds["velocity"][1]
+            if fast or env.obs_noise > 0:  # else every entry is within its bounds: no per-agent check
+                for obs in joined.values():
+                    outside = (obs < self._obs_low) | (obs > self._obs_high)
+                    if outside.any():
+                        self._clip(obs, outside)
         return joined
 
     def _clip(self, obs: np.ndarray, outside: np.ndarray) -> None:
