@@ -608,7 +608,7 @@ def _options_for(shield: str, options: Mapping[str, Any]) -> dict[str, Any]:
     """The part of ``options`` that shield mode ``shield`` takes (a mode's own options go to it only)."""
     if shield == "none":
         return {}
-    return {k: v for k, v in options.items() if MODE_ONLY_OPTIONS.get(k, shield) == shield}
+    return {k: v for k, v in options.items() if shield in MODE_ONLY_OPTIONS.get(k, (shield,))}
 
 
 def _table(rows: list[Row], owners: list[Row], results: Mapping[int, dict[str, Any]], episodes: int) -> list:

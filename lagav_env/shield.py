@@ -2,9 +2,12 @@
 
 ``shield(env, mode)`` returns a PettingZoo ``ParallelEnv`` whose actions a learned policy chooses
 and whose physics is one mode of the simulation kernel (:func:`lagav_env.sim.advance`), so the
-avoidance term, the damping and the tank are evaluated at every kernel step from the true states,
-not once per environment step. Each agent's shield uses only its own state and the agents within
-R: the shields are as decentralized as the paper's law.
+avoidance term, the damping and the tank are evaluated at every kernel step, not once per
+environment step. Each agent's shield uses only its own state and the agents within R: the
+shields are as decentralized as the paper's law. The pair terms read the neighbours through the
+``sensing`` faults (:mod:`lagav_env.control.faults`; perfect by default); imperfect sensing is
+certified only with ``robust=True``, which adds the robust margin of
+:mod:`lagav_env.control.robust` to the certificate and its premises (no dropout, bounded error).
 
 ========== ========================================= ============================================
 mode       the policy chooses (action in [-1, 1]^n)  guarantee
@@ -94,7 +97,16 @@ from gymnasium import spaces
 from pettingzoo.utils import BaseParallelWrapper
 
 from lagav_env.control.cbf import DEFAULT_GAMMA, cbf_forces, qp_scratch
-from lagav_env.control.design import Certificate, certify, size_tanks, tank_certificate, tank_sizes
+from lagav_env.control.design import (
+    Certificate,
+    certify,
+    size_tanks,
+    tank_certificate,
+    tank_sizes,
+    with_sensing,
+)
+from lagav_env.control.faults import is_perfect, sensor_faults
+from lagav_env.control.robust import fault_premises, fault_reserve
 from lagav_env.env import LagavParallelEnv
 from lagav_env.sensing import ObservationLayout
 from lagav_env.sim import (
@@ -181,7 +193,15 @@ class ConditionalGuarantee:
 
 
 #: The options that only one shield mode takes (the others take every option of :func:`shield`).
-MODE_ONLY_OPTIONS = {"waypoint_range": "setpoint", "tank_size": "tank", "cbf_gamma": "cbf"}
+#: The keys of the ``sensing`` option: :func:`lagav_env.control.faults.sensor_faults`'s bounds.
+SENSING_KEYS = frozenset({"noise", "vel_noise", "delay", "dropout"})
+#: Options that only some modes take, and those modes.
+MODE_ONLY_OPTIONS = {
+    "waypoint_range": ("setpoint",),
+    "tank_size": ("tank",),
+    "cbf_gamma": ("cbf",),
+    "robust": ("setpoint", "tank"),
+}
 
 
 class ShieldedEnv(BaseParallelWrapper):
@@ -197,6 +217,8 @@ class ShieldedEnv(BaseParallelWrapper):
         margin: float = DEFAULT_MARGIN,
         refill: float = DEFAULT_REFILL,
         cbf_gamma: float | None = None,
+        sensing: Mapping | None = None,
+        robust: bool | None = None,
     ):
         if not isinstance(env, LagavParallelEnv):
             raise TypeError(
@@ -225,11 +247,31 @@ class ShieldedEnv(BaseParallelWrapper):
             raise ValueError(
                 f"margin must lie in (0, 1): it covers the discrete increase of W, got {margin!r}"
             )
-        given = {"waypoint_range": waypoint_range, "tank_size": tank_size, "cbf_gamma": cbf_gamma}
-        for option, only in MODE_ONLY_OPTIONS.items():
-            if mode != only and given[option] is not None:
-                raise ValueError(f"{option} applies to the {only!r} shield only")
+        given = {
+            "waypoint_range": waypoint_range,
+            "tank_size": tank_size,
+            "cbf_gamma": cbf_gamma,
+            "robust": robust,
+        }
+        for option, modes in MODE_ONLY_OPTIONS.items():
+            if mode not in modes and given[option] is not None:
+                raise ValueError(f"{option} applies to the {' and '.join(map(repr, modes))} shield only")
+        if sensing is not None and not isinstance(sensing, Mapping):
+            raise ValueError(
+                f"sensing must be a mapping with keys from {sorted(SENSING_KEYS)}, got {sensing!r}"
+            )
+        unknown = sorted(set(sensing or ()) - SENSING_KEYS, key=str)
+        if unknown:
+            raise ValueError(f"unknown sensing option(s) {unknown}; allowed: {sorted(SENSING_KEYS)}")
+        if robust is not None and not isinstance(robust, (bool, np.bool_)):
+            raise ValueError(f"robust must be True or False, got {robust!r}")
         super().__init__(env)
+        #: What the shield's pair terms read (:func:`lagav_env.control.faults.sensor_faults`); its
+        #: seed is drawn per episode from the env's generator.
+        self.sensor = sensor_faults(**(sensing or {}))
+        #: Whether the certificate carries the robust margin for ``sensor`` (:mod:`lagav_env.control.robust`).
+        self.robust = bool(robust)
+        self._sensor = self.sensor
         self.shield_mode = mode
         self.strict = bool(strict)
         self.margin = float(margin)
@@ -304,16 +346,24 @@ class ShieldedEnv(BaseParallelWrapper):
         observations, infos = self.env.reset(seed=seed, options=options)
         env = self.env
         scenario = env.scenario
+        perfect = is_perfect(self.sensor)
+        self._sensor = (
+            self.sensor if perfect else self.sensor._replace(seed=int(env.np_random.integers(2**63)))
+        )
+        env._state.start_sensing(self.sensor.delay)
+        reserve = self._fault_reserve()
         self.certificate = None
         if self.shield_mode == "setpoint":
-            self.certificate = certify(scenario)
+            self.certificate = certify(scenario, reserve=reserve)
         elif self.shield_mode == "tank":
-            self.tank_cap = self._size_tanks(scenario)
+            self.tank_cap = self._size_tanks(scenario, reserve)
             env._state.store[:] = self.tank_cap
             env._state.store_cap[:] = self.tank_cap
-            self.certificate = tank_certificate(scenario, self.tank_cap)
+            self.certificate = tank_certificate(scenario, self.tank_cap, reserve)
         elif self.shield_mode == "cbf":
             self.certificate = ConditionalGuarantee(self._initial_barrier(), self.cbf_gamma)
+        if self.shield_mode in ("setpoint", "tank") and not perfect:
+            self.certificate = with_sensing(self.certificate, self._sensing_premises())
         self._infeasible_total[:] = 0
         self.certified = self.certificate is not None and self.certificate.collision_free
         if self.shield_mode in ("setpoint", "tank") and not self.certified:
@@ -331,9 +381,9 @@ class ShieldedEnv(BaseParallelWrapper):
         norm = np.linalg.norm(a, axis=1, keepdims=True)
         a = a / np.maximum(norm, 1.0)  # norm saturation into the unit ball
         if self.shield_mode == "setpoint":
-            env._advance(self._cfg, goal=env._state.q + self.waypoint_range * a)
+            env._advance(self._cfg, goal=env._state.q + self.waypoint_range * a, sensor=self._sensor)
         else:
-            env._advance(self._cfg, u_ext=self.force_scale[:, None] * a)
+            env._advance(self._cfg, u_ext=self.force_scale[:, None] * a, sensor=self._sensor)
         observations, rewards, terminations, truncations, infos = env._conclude()
         window, diag = env._diag.window, env._diag.diag
         if self.certified and diag[W_START] + diag[MAX_EXCESS] >= self.certificate.sharp.rhs:
@@ -381,11 +431,29 @@ class ShieldedEnv(BaseParallelWrapper):
         )  # fmt: skip
         return float(h_min)
 
-    def _size_tanks(self, scenario) -> np.ndarray:
+    def _fault_reserve(self) -> float:
+        """The robust margin for the episode's horizon (0 without ``robust`` or with a margin-free
+        fault, whose premise then fails instead)."""
+        env = self.env
+        if not self.robust:
+            return 0.0
+        reserve = fault_reserve(
+            env.scenario.params, self.sensor, env.dt / env.substeps, self.refill, env.max_cycles * env.dt
+        )
+        return reserve if math.isfinite(reserve) else 0.0
+
+    def _sensing_premises(self) -> dict[str, bool]:
+        """Imperfect sensing: the robust margin's premises, or the plain fact that there is none."""
+        if not self.robust:
+            return {"perfect sensing (or robust=True, with bounded faults)": False}
+        env = self.env
+        return fault_premises(env.scenario.params, self.sensor, env.dt / env.substeps)
+
+    def _size_tanks(self, scenario, reserve: float) -> np.ndarray:
         if self._tank_size is not None:
             return self._tank_size.copy()
         try:
-            return size_tanks(scenario, self.margin)
+            return size_tanks(scenario, self.margin, reserve)
         except ValueError as err:
             self._report_uncertified(f"{err}; tanks left empty")
             return np.zeros(scenario.params.N)
@@ -448,9 +516,13 @@ def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **op
     default sized at every reset by :func:`~lagav_env.control.design.size_tanks` with ``margin``),
     ``margin`` (default 0.1), ``refill`` (tank; the share of damping that refills, default 1),
     ``cbf_gamma`` (cbf; the gain of the class-K function in ``h' >= -gamma h^3``, s/m^2; default
-    1e-3, see :data:`lagav_env.control.cbf.DEFAULT_GAMMA`; the reference's value is 1).
+    1e-3, see :data:`lagav_env.control.cbf.DEFAULT_GAMMA`; the reference's value is 1),
+    ``sensing`` (a mapping of fault bounds read by every pair term: ``noise`` m, ``vel_noise`` m/s,
+    ``delay`` kernel steps, ``dropout`` probability; :mod:`lagav_env.control.faults`) and ``robust``
+    (setpoint, tank: certify with the robust margin for those bounds over the episode's horizon,
+    :mod:`lagav_env.control.robust`; without it imperfect sensing is never certified).
     """
-    allowed = {"waypoint_range", "tank_size", "margin", "refill", "cbf_gamma"}
+    allowed = {"waypoint_range", "tank_size", "margin", "refill", "cbf_gamma", "sensing", "robust"}
     unknown = sorted(set(options) - allowed)
     if unknown:
         raise ValueError(f"unknown shield option(s) {unknown}; allowed: {sorted(allowed)}")

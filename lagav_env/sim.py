@@ -47,7 +47,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from lagav_env.control.cbf import DEFAULT_GAMMA, INFEASIBLE, cbf_forces, qp_scratch
+from lagav_env.control.cbf import DEFAULT_GAMMA, INFEASIBLE, cbf_forces_sensed, qp_scratch
+from lagav_env.control.faults import PERFECT, Sensor, is_perfect, perceived_avoidance, record
 from lagav_env.control.law import avoidance_sum, control_law
 from lagav_env.control.objective import objective_scale, objective_value
 from lagav_env.control.setpoint import (
@@ -220,12 +221,15 @@ def _note_energy(W, t, dt, diag):
 
 @njit(cache=True)
 def advance(
-    q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window
-):
+    q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window,
+    sensor, qh, vh, clock,
+):  # fmt: skip
     """Advance one swarm ``n_steps`` steps in place (see module docstring).
 
     ``cfg.mode`` (:data:`MODES`) picks where agent i's force comes from; ``u^a_i`` is eq. (9) and
-    everything is evaluated at every step from the true states:
+    everything is evaluated at every step, the pair terms from what each agent reads of its
+    neighbours through ``sensor`` (:mod:`lagav_env.control.faults`; with ``PERFECT``, the true
+    states) and everything else from the true states:
 
     * ``MODE_LAW``: the law (3), set-point ``qo`` progressing toward ``goal`` (the goal at ``t0``,
       moving at ``goal_vel`` over the call) by eq. (6) or, with ``cfg.banked``, by the banked rule
@@ -244,6 +248,9 @@ def advance(
       ``h_ij' >= -gamma h_ij^3`` for every neighbour within R, or maximum braking when no force
       does; no avoidance term, no damping, no energy tracked. Every agent's QP is solved from the
       step's starting state before any agent moves.
+
+    Sensing: ``clock`` (1,) counts the run's kernel steps (the generator's step coordinate) and
+    ``qh``, ``vh`` (delay + 1, N, n) are the history rings of a delayed sensor (unused without delay).
 
     Accumulators, updated in place: ``diag`` (7,) for the whole run, slots ``MIN_DIST, MIN_DIST_T``
     (smallest pair distance and its time), ``V_LAST`` (the energy at the start of the last step,
@@ -291,19 +298,32 @@ def advance(
     if banked:
         for i in range(N):
             own[i] = _own_objective(q, qo, i, ag) + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
+    faulty = not is_perfect(sensor)
     t = t0
     for step in range(n_steps):
+        tick = clock[0]
+        if sensor.delay > 0:
+            record(q, v, qh, vh, tick)
         if law:
             _note_energy(control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close) + store.sum(), t, dt, diag)
+            if faulty:  # the avoidance term from the readings: u = u^o + u^a~ - kappa q'
+                perceived_avoidance(q, v, qh, vh, tick, sensor, cfg.R, cfg.h, ua)
+                for i in range(N):
+                    for k in range(n):
+                        ua[i, k] *= -ag.mubar[i]
+                        u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * v[i, k]
         else:
             pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)
             if shielded_force:
                 _note_energy(_swarm_energy(q, v, store, ag, pair_sum), t, dt, diag)
+                if faulty:
+                    perceived_avoidance(q, v, qh, vh, tick, sensor, cfg.R, cfg.h, ua)
             elif cbf:  # every agent's QP from the step's starting state
-                cbf_forces(
+                cbf_forces_sensed(
                     q, v, u_ext, ag.mu, ag.vp[:, 0], cfg.R, cfg.r, cfg.cbf_gamma, dt, u_cbf, qp_status,
-                    qp_G, qp_c, qp_keep, qp_sub, qp_work, acc, g,
+                    qp_G, qp_c, qp_keep, qp_sub, qp_work, acc, g, sensor, qh, vh, tick,
                 )  # fmt: skip
+        clock[0] = tick + 1
         if step > 0:  # the call's first state closed the previous call (or is the run's start)
             _note_distances(nearest, close, t, diag, window)
         tau = t + dt - t0
@@ -480,13 +500,15 @@ def _note_distances(nearest, close, t, diag, window):
 
 @njit(cache=True)
 def advance_batch(
-    q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window
-):
-    """:func:`advance` over a batch: every array gains a leading axis B (``ag``, ``cfg`` shared)."""
+    q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window,
+    sensor, qh, vh, clock,
+):  # fmt: skip
+    """:func:`advance` over a batch: every array gains a leading axis B (``ag``, ``cfg``, ``sensor``
+    shared)."""
     for b in range(q.shape[0]):
         advance(
             q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0, dt, n_steps, ag, cfg,
-            store_cap[b], diag[b], counts[b], window[b],
+            store_cap[b], diag[b], counts[b], window[b], sensor, qh[b], vh[b], clock[b],
         )  # fmt: skip
 
 
@@ -507,7 +529,9 @@ def evaluate(q, v, qo, ag, cfg):
 class SwarmState:
     """Positions ``q``, velocities ``v`` and set-points ``qo`` of a swarm, each ``(N, n)``, and
     the per-agent energy ``store`` (N,) with its capacity ``store_cap`` (N,): the banks of the
-    banked set-point rule, or the tanks of the tank shield (zero unless one of them fills it)."""
+    banked set-point rule, or the tanks of the tank shield (zero unless one of them fills it); and
+    what a sensor remembers (:meth:`start_sensing`): the rings ``qh``, ``vh`` (delay + 1, N, n) of
+    past states and ``clock`` (1,), the kernel steps taken."""
 
     q: np.ndarray
     v: np.ndarray
@@ -515,17 +539,30 @@ class SwarmState:
     t: float = 0.0
     store: np.ndarray | None = None
     store_cap: np.ndarray | None = None
+    qh: np.ndarray | None = None
+    vh: np.ndarray | None = None
+    clock: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.store is None:
             self.store = np.zeros(self.q.shape[0])
         if self.store_cap is None:
             self.store_cap = self.store.copy()
+        if self.qh is None:
+            self.start_sensing(0)
+
+    def start_sensing(self, delay: int) -> None:
+        """Fill the history rings of a sensor ``delay`` kernel steps late with the current state
+        (before its start the swarm reads as it started) and set the clock to 0."""
+        self.qh = np.repeat(self.q[None], delay + 1, axis=0)
+        self.vh = np.repeat(self.v[None], delay + 1, axis=0)
+        self.clock = np.zeros(1, dtype=np.int64)
 
     def copy(self) -> SwarmState:
         return SwarmState(
-            self.q.copy(), self.v.copy(), self.qo.copy(), self.t, self.store.copy(), self.store_cap.copy()
-        )
+            self.q.copy(), self.v.copy(), self.qo.copy(), self.t, self.store.copy(), self.store_cap.copy(),
+            self.qh.copy(), self.vh.copy(), self.clock.copy(),
+        )  # fmt: skip
 
 
 @dataclass
@@ -644,18 +681,26 @@ def run_steps(
     goal: np.ndarray | None = None,
     goal_vel: np.ndarray | None = None,
     u_ext: np.ndarray | None = None,
+    sensor: Sensor = PERFECT,
 ) -> None:
-    """Advance ``state`` (in place, ``state.t`` and ``state.store`` too) by ``n_steps`` steps of ``dt``.
+    """Advance ``state`` (in place, ``state.t``, ``state.store`` and the sensor's history too) by
+    ``n_steps`` steps of ``dt``.
 
     ``goal``/``goal_vel`` drive the set-points in ``MODE_LAW``; ``u_ext`` is the held force of the
-    other modes. Missing ones are zero.
+    other modes. Missing ones are zero. ``sensor`` (:func:`lagav_env.control.faults.sensor_faults`)
+    is what the pair terms read; a delayed one needs ``state.start_sensing(sensor.delay)`` first.
     """
+    if state.qh.shape[0] != sensor.delay + 1:
+        raise ValueError(
+            f"the state keeps {state.qh.shape[0] - 1} past kernel steps but the sensor is {sensor.delay} "
+            "steps late: call state.start_sensing(sensor.delay) when the run starts"
+        )
     zeros = np.zeros_like(state.q)
     advance(
         state.q, state.v, state.qo, state.store,
         zeros if goal is None else goal, zeros if goal_vel is None else goal_vel,
         zeros if u_ext is None else u_ext,
         state.t, dt, n_steps, params.kernel, cfg, state.store_cap,
-        diagnostics.diag, diagnostics.counts, diagnostics.window,
+        diagnostics.diag, diagnostics.counts, diagnostics.window, sensor, state.qh, state.vh, state.clock,
     )  # fmt: skip
     state.t += n_steps * dt

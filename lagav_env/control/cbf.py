@@ -91,7 +91,8 @@ import math
 import numpy as np
 from numba import njit
 
-from lagav_env.neighbors import grid_for, within
+from lagav_env.control.faults import PERFECT, is_perfect, read_pair
+from lagav_env.neighbors import empty_grid, grid_for, within
 
 #: Feasibility tolerance of the QP, in units of mu (the variables are ``x = u / mu``).
 QP_TOL = 1e-9
@@ -401,25 +402,48 @@ def cbf_forces(q, v, u_ext, mu, mass, R, Ds, gamma, dt, u_out, status, G, c, kee
     ``G`` (N, n), ``c`` (N,), ``keep, sub, work`` (:func:`qp_scratch` of N), ``y, x`` (n,).
     Returns the smallest ``h_ij`` over the sensed pairs (``inf`` with none; ``-inf`` inside ``D_s``).
     """
+    no_history = np.empty((1, 1, 1))
+    return cbf_forces_sensed(
+        q, v, u_ext, mu, mass, R, Ds, gamma, dt, u_out, status, G, c, keep, sub, work, y, x, PERFECT,
+        no_history, no_history, 0,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def cbf_forces_sensed(
+    q, v, u_ext, mu, mass, R, Ds, gamma, dt, u_out, status, G, c, keep, sub, work, y, x, sensor, qh, vh, tick
+):
+    """:func:`cbf_forces` with every row built from agent i's reading of neighbour j
+    (:func:`lagav_env.control.faults.read_pair` at kernel step ``tick``, history rings ``qh``, ``vh``);
+    an imperfect ``sensor`` takes the all-pairs loop, since a reading may lie anywhere. The
+    fallback brakes against the agent's own, exact, velocity."""
     N, n = q.shape
     dp = work[0, :n]  # rows 0..3 are free between the QPs
     dv = work[1, :n]
+    e = work[2, :n]
     h_min = math.inf
-    grid = grid_for(q, R)
+    perfect = is_perfect(sensor)
+    grid = grid_for(q, R) if perfect else empty_grid()
     nbrs = np.empty(N, dtype=np.int64)
     for i in range(N):
         m = 0
         inside = False
         alpha_i = mu[i] / mass[i]
-        for a in range(within(q, i, R, grid, nbrs)):  # ascending j, as the all-pairs loop
-            j = nbrs[a]
+        count = within(q, i, R, grid, nbrs) if perfect else N
+        for a in range(count):  # ascending j, as the all-pairs loop
+            j = nbrs[a] if perfect else a
+            if perfect:
+                for k in range(n):
+                    dp[k] = q[i, k] - q[j, k]
+                    dv[k] = v[i, k] - v[j, k]
+            elif j == i or not read_pair(q, v, qh, vh, tick, sensor, i, j, dp, dv, e):
+                continue
             d = 0.0
             for k in range(n):
-                dp[k] = q[i, k] - q[j, k]
                 d += dp[k] * dp[k]
             d = math.sqrt(d)
-            for k in range(n):
-                dv[k] = v[i, k] - v[j, k]
+            if not perfect and d >= R:
+                continue
             A = alpha_i + mu[j] / mass[j]
             h, b = pair_bound(dp, dv, A, Ds, gamma)
             h_min = min(h_min, h)

@@ -20,7 +20,7 @@ Prop. 4.3(ii), which needs ``||q_i'(0)|| <= eta_i`` (Prop. 4.4) and ``mubar`` fr
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -71,8 +71,11 @@ class Certificate:
     #: The energy the sharp form bounds: ``"V(0)"`` (eq. (6) as printed), ``"W(0) = V(0) + banks"``
     #: (the banked set-point rule) or ``"W(0) = V^a + tanks + KE"`` (the tank shield).
     form: str = "V(0)"
-    #: The allowance for the discrete rise of the energy added to both left sides (0: none).
+    #: The allowance added to both left sides (0: none): the discrete rise of the energy, plus under
+    #: imperfect sensing the robust margin (:func:`lagav_env.control.robust.fault_reserve`).
     reserve: float = 0.0
+    #: Premises about the sensors (:func:`with_sensing`); empty for perfect sensing.
+    sensing: dict = field(default_factory=dict)
 
     @property
     def actuation_bounded(self) -> bool:
@@ -86,7 +89,7 @@ class Certificate:
             and self.premises["initial speeds <= eta0"]
         )
         barrier = eq17 or self.sharp.holds
-        return barrier and self.actuation_bounded
+        return barrier and self.actuation_bounded and all(self.sensing.values())
 
     def as_dict(self) -> dict:
         out = asdict(self)
@@ -129,6 +132,20 @@ def _start_premises(params: SwarmParams, q: np.ndarray, speeds: np.ndarray) -> t
     }
 
 
+def _check_reserve(reserve: float) -> None:
+    if isinstance(reserve, bool) or not (
+        isinstance(reserve, (int, float)) and math.isfinite(reserve) and reserve >= 0
+    ):
+        raise ValueError(f"reserve must be a finite number >= 0, got {reserve!r}")
+
+
+def with_sensing(certificate: Certificate, premises: dict[str, bool]) -> Certificate:
+    """``certificate`` that also needs the sensor ``premises`` (e.g.
+    :func:`lagav_env.control.robust.fault_premises`) to hold."""
+    failed = tuple(name for name, ok in premises.items() if not ok)
+    return replace(certificate, sensing=dict(premises), failed_premises=certificate.failed_premises + failed)
+
+
 def barrier(params: SwarmParams) -> float:
     """Right side of eq. (17): ``V^a`` at distance ``r``, ``(R + h)/2 - r``."""
     return avoidance_value(params.r, params.R, params.h)
@@ -160,8 +177,7 @@ def certify(scenario: Scenario, eta0: np.ndarray | None = None, reserve: float =
     energy that a discrete run shows (``Diagnostics.max_energy_excess`` at the chosen step), so that
     the certificate covers the simulated run and not only the continuous law.
     """
-    if not (isinstance(reserve, (int, float)) and math.isfinite(reserve) and reserve >= 0):
-        raise ValueError(f"reserve must be a finite number >= 0, got {reserve!r}")
+    _check_reserve(reserve)
     params = scenario.params
     state = scenario.initial_state()
     speeds = np.linalg.norm(state.v, axis=1)
@@ -254,13 +270,15 @@ def tank_energy(params: SwarmParams, q: np.ndarray, v: np.ndarray, tank: np.ndar
     return float(sim_tank_energy(q, v, tank, params.kernel, kernel_config(params)))
 
 
-def tank_certificate(scenario: Scenario, tank_cap: np.ndarray) -> Certificate:
+def tank_certificate(scenario: Scenario, tank_cap: np.ndarray, reserve: float = 0.0) -> Certificate:
     """Whether the tank shield, tanks full at ``tank_cap`` (N,), keeps ``scenario`` collision-free.
 
     The form of eq. (17) with ``alpha_i`` replaced by ``Tbar_i``:
     ``sum_i (Tbar_i + KE_i(0) / mubar_i) < (R + h)/2 - r`` (needs separation >= R), and its sharp
-    form ``W(0) < (R + h)/2 - r``. The actuation premises are those of Prop. 4.3(ii).
+    form ``W(0) < (R + h)/2 - r``, each with ``reserve`` (>= 0) added to the left side. The
+    actuation premises are those of Prop. 4.3(ii).
     """
+    _check_reserve(reserve)
     params = scenario.params
     tank_cap = tank_sizes(params, tank_cap)
     state = scenario.initial_state()
@@ -268,13 +286,13 @@ def tank_certificate(scenario: Scenario, tank_cap: np.ndarray) -> Certificate:
     speeds = np.linalg.norm(state.v, axis=1)
     kinetic = float(kinetic_terms(params, speeds).sum())
     W0 = tank_energy(params, state.q, state.v, tank_cap)
-    eq17 = Inequality(float(tank_cap.sum()) + kinetic, rhs)
+    eq17 = Inequality(float(tank_cap.sum()) + kinetic + reserve, rhs)
     min_sep, premises = _start_premises(params, state.q, speeds)
     premises["initial speeds <= eta0"] = True  # eta0 are the actual speeds
     premises["tank form of eq. (17)"] = eq17.holds
     return Certificate(
         eq17=eq17,
-        sharp=Inequality(W0, rhs),
+        sharp=Inequality(W0 + reserve, rhs),
         premises=premises,
         failed_premises=tuple(name for name, ok in premises.items() if not ok),
         min_initial_separation=min_sep,
@@ -282,27 +300,31 @@ def tank_certificate(scenario: Scenario, tank_cap: np.ndarray) -> Certificate:
         V0=W0,
         name="the tank certificate",
         form="W(0) = V^a + tanks + KE",
+        reserve=float(reserve),
     )
 
 
-def size_tanks(scenario: Scenario, margin: float = 0.1) -> np.ndarray:
-    """Equal tank sizes ``Tbar`` (N,) with ``W(0) = (1 - margin) ((R + h)/2 - r)`` at ``scenario``'s start.
+def size_tanks(scenario: Scenario, margin: float = 0.1, reserve: float = 0.0) -> np.ndarray:
+    """Equal tank sizes ``Tbar`` (N,) with ``W(0) + reserve = (1 - margin) ((R + h)/2 - r)`` at
+    ``scenario``'s start.
 
     ``margin`` must cover the discrete increase of ``W`` at the chosen step (the kernel reports
-    it as ``Diagnostics.max_energy_excess``). Raises ``ValueError`` when the initial avoidance and
-    kinetic energy alone use up the budget.
+    it as ``Diagnostics.max_energy_excess``); ``reserve`` (>= 0) is the robust margin for imperfect
+    sensing. Raises ``ValueError`` when the initial avoidance and kinetic energy alone use up the
+    budget.
     """
     if not 0 <= margin < 1:
         raise ValueError(f"margin must lie in [0, 1), got {margin!r}")
+    _check_reserve(reserve)
     params = scenario.params
     state = scenario.initial_state()
-    budget = (1 - margin) * barrier(params)
+    budget = (1 - margin) * barrier(params) - reserve
     spent = tank_energy(params, state.q, state.v, np.zeros(params.N))
     if spent >= budget:
         raise ValueError(
             f"no tank size > 0 certifies this start: its avoidance and kinetic energy {spent:.4f} alone "
-            f"reach the budget (1 - margin) ((R + h)/2 - r) = {budget:.4f}; start the agents slower or "
-            "farther apart"
+            f"reach the budget (1 - margin) ((R + h)/2 - r) - reserve = {budget:.4f}; start the agents "
+            "slower or farther apart, or bound the sensing faults tighter"
         )
     return np.full(params.N, (budget - spent) / params.N)
 

@@ -7,6 +7,7 @@ import pytest
 
 from lagav_env import AgentParams, DoubleIntegrator, Scenario, SwarmParams, TerrainVehicle, paper
 from lagav_env.control.design import certify, size_alpha
+from lagav_env.control.faults import PERFECT
 from lagav_env.rollout import simulate
 from lagav_env.sim import Diagnostics, SwarmState, advance_batch, kernel_config, run_steps
 
@@ -130,7 +131,13 @@ def test_batch_kernel_matches_single_swarm():
     zeros = np.zeros_like(goal)
     banks = np.stack([s.store for s in states])
     caps = np.stack([s.store_cap for s in states])
-    advance_batch(q, v, qo, banks, goal, zeros, zeros, 0.0, 0.01, 500, ag, cfg, caps, diag, counts, window)
+    qh = np.stack([s.qh for s in states])
+    vh = np.stack([s.vh for s in states])
+    clock = np.zeros((B, 1), dtype=np.int64)
+    advance_batch(
+        q, v, qo, banks, goal, zeros, zeros, 0.0, 0.01, 500, ag, cfg, caps, diag, counts, window,
+        PERFECT, qh, vh, clock,
+    )  # fmt: skip
     for b, st in enumerate(states):
         diagnostics = Diagnostics(params.N)
         run_steps(params, st, 0.01, 500, diagnostics, cfg, scenario.goals)
