@@ -275,14 +275,7 @@ def advance(
     u = np.empty((N, n))
     nearest = np.empty(N)
     close = np.empty(N, dtype=np.int64)
-    acc = np.empty(n)
-    g = np.empty(n)
-    ui = np.empty(n)
-    uoi = np.empty(n)
-    uL = np.empty(n)
-    v_free = np.empty(n)
-    v_old = np.empty(n)
-    scratch = np.empty((2, n))
+    w = scratch_for(n)
     mode = cfg.mode
     law = mode == MODE_LAW
     banked = law and cfg.banked
@@ -321,7 +314,7 @@ def advance(
             elif cbf:  # every agent's QP from the step's starting state
                 cbf_forces_sensed(
                     q, v, u_ext, ag.mu, ag.vp[:, 0], cfg.R, cfg.r, cfg.cbf_gamma, dt, u_cbf, qp_status,
-                    qp_G, qp_c, qp_keep, qp_sub, qp_work, acc, g, sensor, qh, vh, tick,
+                    qp_G, qp_c, qp_keep, qp_sub, qp_work, w.acc, w.dv, sensor, qh, vh, tick,
                 )  # fmt: skip
         clock[0] = tick + 1
         if step > 0:  # the call's first state closed the previous call (or is the run's start)
@@ -331,147 +324,26 @@ def advance(
             speed_sq = 0.0
             for k in range(n):
                 speed_sq += v[i, k] ** 2
-                v_old[k] = v[i, k]
+                w.old[k] = v[i, k]
             escape = False
             s = 1.0
-            delta = 0.0
             if law:
-                uo_sq = 0.0
-                ua_sq = 0.0
-                uoa_sq = 0.0
-                for k in range(n):
-                    uo_sq += uo[i, k] ** 2
-                    ua_sq += ua[i, k] ** 2
-                    uoa_sq += (uo[i, k] + ua[i, k]) ** 2
-                    ui[k] = u[i, k]
-                    uoi[k] = uo[i, k]
-                escape = cfg.deadlock_escape and near_deadlock(
-                    math.sqrt(speed_sq), math.sqrt(uo_sq), math.sqrt(ua_sq), math.sqrt(uoa_sq),
-                    ag.delta[i], ag.upsilon[i],
-                )  # fmt: skip
-                if cfg.implicit_objective:
-                    implicit_objective(
-                        ag.kind[i], ag.vp, q, v, qo, i, ui, uoi, ag.mubar[i], ag.alpha[i], ag.beta[i],
-                        dt, acc, g,
-                    )  # fmt: skip
+                escape = _law_force(q, v, qo, uo, ua, u, i, speed_sq, ag, cfg, dt, w)
             elif shielded_force:
-                for k in range(n):
-                    uL[k] = u_ext[i, k]
-                    ui[k] = -ag.mubar[i] * ua[i, k] - ag.kappa[i] * v[i, k]  # eq. (9) and damping
-                if mode == MODE_TANK:
-                    cap = ag.mubar[i] * ag.beta[i] / max(_norm(uL), ag.mubar[i] * ag.beta[i])
-                    for k in range(n):
-                        uL[k] *= cap
-                        g[k] = ui[k] + uL[k]
-                    # the step is affine in the force: v+ = v_free + dt M^{-1} u^L
-                    acceleration(ag.kind[i], ag.vp, q, v, i, ui, acc)
-                    acceleration(ag.kind[i], ag.vp, q, v, i, g, uoi)
-                    for k in range(n):
-                        v_free[k] = v[i, k] + dt * acc[k]
-                        acc[k] = dt * (uoi[k] - acc[k])
-                    s = tank_scale(v_old, v_free, acc, uL, ag.kappa[i], ag.mubar[i], cfg.refill, store[i], dt)
-                    delta = (1.0 - s) * _norm(uL) / ag.mu[i]
-                    if delta > 0.0:
-                        window[i, SHIELD_ACTIVE] = 1.0
-                    for k in range(n):
-                        ui[k] += s * uL[k]
-                else:
-                    for k in range(n):
-                        ui[k] += uL[k]
+                s = _shielded_force(q, v, ua, u_ext, store, i, ag, cfg, dt, window, w)
             elif cbf:
-                for k in range(n):
-                    ui[k] = u_cbf[i, k]
-                    g[k] = ui[k] - u_ext[i, k]
-                delta = _norm(g) / ag.mu[i]
-                if qp_status[i] == INFEASIBLE:
-                    window[i, CBF_INFEASIBLE] += 1.0
-                if delta > 0.0 or qp_status[i] == INFEASIBLE:
-                    window[i, SHIELD_ACTIVE] = 1.0
-                window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], delta)
+                _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w)
             else:
                 for k in range(n):
-                    ui[k] = u_ext[i, k]
-            ratio = _norm(ui) / ag.mu[i]
-            if cbf:
-                ratio = min(ratio, 1.0)  # the QP keeps ||u|| <= mu: above only by rounding
-            window[i, MAX_RATIO] = max(window[i, MAX_RATIO], ratio)
-            if ratio > 1.0:
-                for k in range(n):
-                    ui[k] /= ratio
-                counts[i, 0] += 1
-            if mode == MODE_ADDITIVE:
-                avoid = 0.0
-                for k in range(n):
-                    g[k] = ui[k] - uL[k]
-                    avoid += ua[i, k] ** 2
-                delta = _norm(g) / ag.mu[i]
-                if avoid > 0.0 or ratio > 1.0:  # the avoidance term acted or the clip bound
-                    window[i, SHIELD_ACTIVE] = 1.0
-            if shielded_force:
-                window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], delta)
-            acceleration(ag.kind[i], ag.vp, q, v, i, ui, acc)
-            for k in range(n):
-                v[i, k] += dt * acc[k]
-                q[i, k] += dt * v[i, k]
+                    w.force[k] = u_ext[i, k]
+            ratio = _actuate(q, v, ua, i, mode, ag, dt, counts, window, w)
             if mode == MODE_TANK:
-                # debit the work of the applied s u^L, credit the damping's share, over this step
-                work = 0.0
-                damping = 0.0
-                scale = 1.0 / max(ratio, 1.0)
-                for k in range(n):
-                    mean = 0.5 * (v_old[k] + v[i, k])
-                    work += s * uL[k] * scale * mean
-                    damping += ag.kappa[i] * v_old[k] * scale * mean
-                level = store[i] - dt * (work - cfg.refill * damping) / ag.mubar[i]
-                store[i] = min(max(level, 0.0), store_cap[i])
-            if not law:
-                continue
-            level = 0.0
-            vo = 0.0
-            kinetic = 0.0
-            if banked:  # credit what agent i dissipated: its own energy's fall plus its avoidance work
-                work = 0.0
-                for k in range(n):
-                    work += ua[i, k] * 0.5 * (v_old[k] + v[i, k])
-                vo = _own_objective(q, qo, i, ag)  # at the old set-point
-                kinetic = kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
-                credit = own[i] - vo - kinetic + dt * work / (ag.mubar[i] * max(ratio, 1.0))
-                level = max(store[i] + (cfg.refill * credit if credit > 0.0 else credit), 0.0)
-            if escape:
-                if deadlock_rotate(q, qo, i, ag.kappa_o[i], dt, scratch) > 0.0:
-                    counts[i, 1] += 1
-                if banked:  # the rotation keeps ||q_i - q^o_i|| up to rounding: evaluate it anyway
-                    vo = _own_objective(q, qo, i, ag)
-            else:
-                for k in range(n):
-                    g[k] = goal[i, k] + tau * goal_vel[i, k]
-                if banked:
-                    for k in range(n):
-                        ui[k] = ua[i, k]
-                    scale = ag.mubar[i] * ag.beta[i]  # the objective's largest force
-                    lead_target(
-                        q, g, i, ui, ag.lead[i], ag.crowd_lead[i], ag.turn[i], ag.keep_right[i], scale,
-                        uL, uoi,
-                    )  # fmt: skip
-                    for k in range(n):
-                        g[k] = uL[k]
-                gap = 0.0
-                for k in range(n):
-                    gap += (g[k] - qo[i, k]) ** 2
-                if banked:
-                    level, moved, vo = bank_step(
-                        q, qo, i, g, level, vo, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt
-                    )  # fmt: skip
-                else:
-                    budget = dissipation_budget(speed_sq, ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], dt)
-                    moved = setpoint_step(q, qo, i, g, budget, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt)
-                held = math.sqrt(gap) * -math.expm1(-ag.kappa_o[i] * dt) - moved  # the budget held it back
-                if held > 1e-12 * (1.0 + math.sqrt(gap)):
-                    window[i, SHIELD_ACTIVE] = 1.0
-                    window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], held)
-            if banked:
-                store[i] = min(level, store_cap[i])
-                own[i] = vo + kinetic
+                _pay_from_tank(v, store, store_cap, i, s, ratio, ag, cfg, dt, w)
+            elif law:
+                _progress_setpoint(
+                    q, v, qo, ua, store, store_cap, own, goal, goal_vel, tau, i, escape, speed_sq, ratio,
+                    ag, cfg, dt, counts, window, w,
+                )  # fmt: skip
         t = t0 + (step + 1) * dt
     # the state the call ends in: its distances, and its energy for the excess (V_LAST is left to
     # the next call's first step, which evaluates the same state)
@@ -485,6 +357,200 @@ def advance(
             diag[MAX_DV] = W - diag[V_LAST]
             diag[MAX_DV_T] = t - dt
     _note_distances(nearest, close, t, diag, window)
+
+
+#: Agent i's work vectors in one step of :func:`advance`, each (n,), named by what they hold:
+#: ``force`` (the force u_i being built), ``objective`` (the law's u^o_i), ``policy`` (the policy's
+#: u^L_i), ``total`` (the tank's u_i + u^L_i), ``acc`` (an acceleration), ``dv`` (a velocity change,
+#: or a second acceleration), ``free`` (the tank's v+ without u^L), ``old`` (v_i at the step's
+#: start), ``target`` (where the set-point heads), ``lead``, ``lead_work`` (the lead point and its
+#: scratch) and ``rotation`` (2, n), eq. (22)'s scratch.
+Scratch = namedtuple("Scratch", "force objective policy total acc dv free old target lead lead_work rotation")
+
+
+@njit(cache=True)
+def scratch_for(n):
+    """A :data:`Scratch` for vehicles in ``n`` dimensions."""
+    return Scratch(
+        np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+        np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((2, n)),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _law_force(q, v, qo, uo, ua, u, i, speed_sq, ag, cfg, dt, w):
+    """``MODE_LAW``: agent i's force of eq. (3) into ``w.force`` (its objective term taken implicitly
+    with ``cfg.implicit_objective``, :func:`implicit_objective`); returns whether the deadlock test
+    of eq. (22) holds."""
+    n = q.shape[1]
+    uo_sq = 0.0
+    ua_sq = 0.0
+    uoa_sq = 0.0
+    for k in range(n):
+        uo_sq += uo[i, k] ** 2
+        ua_sq += ua[i, k] ** 2
+        uoa_sq += (uo[i, k] + ua[i, k]) ** 2
+        w.force[k] = u[i, k]
+        w.objective[k] = uo[i, k]
+    escape = cfg.deadlock_escape and near_deadlock(
+        math.sqrt(speed_sq), math.sqrt(uo_sq), math.sqrt(ua_sq), math.sqrt(uoa_sq), ag.delta[i], ag.upsilon[i]
+    )
+    if cfg.implicit_objective:
+        implicit_objective(
+            ag.kind[i], ag.vp, q, v, qo, i, w.force, w.objective, ag.mubar[i], ag.alpha[i], ag.beta[i], dt,
+            w.acc, w.dv,
+        )  # fmt: skip
+    return escape
+
+
+@njit(cache=True)
+def _shielded_force(q, v, ua, u_ext, store, i, ag, cfg, dt, window, w):
+    """``MODE_TANK`` / ``MODE_ADDITIVE``: ``w.force = s u^L + u^a - kappa q'`` with ``w.policy = u^L``
+    (the tank's ``u^L`` projected into ``||u^L|| <= mubar beta``, ``s`` from :func:`tank_scale`; the
+    additive filter's ``s = 1``); returns ``s``."""
+    n = q.shape[1]
+    for k in range(n):
+        w.policy[k] = u_ext[i, k]
+        w.force[k] = -ag.mubar[i] * ua[i, k] - ag.kappa[i] * v[i, k]  # eq. (9) and damping
+    if cfg.mode != MODE_TANK:
+        for k in range(n):
+            w.force[k] += w.policy[k]
+        return 1.0
+    cap = ag.mubar[i] * ag.beta[i] / max(_norm(w.policy), ag.mubar[i] * ag.beta[i])
+    for k in range(n):
+        w.policy[k] *= cap
+        w.total[k] = w.force[k] + w.policy[k]
+    # the step is affine in the force: v+ = v_free + dt M^{-1} u^L
+    acceleration(ag.kind[i], ag.vp, q, v, i, w.force, w.acc)
+    acceleration(ag.kind[i], ag.vp, q, v, i, w.total, w.dv)
+    for k in range(n):
+        w.free[k] = v[i, k] + dt * w.acc[k]
+        w.dv[k] = dt * (w.dv[k] - w.acc[k])
+    s = tank_scale(w.old, w.free, w.dv, w.policy, ag.kappa[i], ag.mubar[i], cfg.refill, store[i], dt)
+    delta = (1.0 - s) * _norm(w.policy) / ag.mu[i]
+    if delta > 0.0:
+        window[i, SHIELD_ACTIVE] = 1.0
+    window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], delta)
+    for k in range(n):
+        w.force[k] += s * w.policy[k]
+    return s
+
+
+@njit(cache=True)
+def _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w):
+    """``MODE_CBF``: agent i's force is its CBF-QP's; the window notes the override and infeasibility."""
+    n = u_ext.shape[1]
+    for k in range(n):
+        w.force[k] = u_cbf[i, k]
+        w.dv[k] = w.force[k] - u_ext[i, k]
+    delta = _norm(w.dv) / ag.mu[i]
+    if qp_status[i] == INFEASIBLE:
+        window[i, CBF_INFEASIBLE] += 1.0
+    if delta > 0.0 or qp_status[i] == INFEASIBLE:
+        window[i, SHIELD_ACTIVE] = 1.0
+    window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], delta)
+
+
+@njit(cache=True)
+def _actuate(q, v, ua, i, mode, ag, dt, counts, window, w):
+    """The path every mode shares: the actuator limit of eq. (2) on ``w.force`` (noted in the window
+    and counted), then eq. (1) by semi-implicit Euler. Returns ``||u_i|| / mu_i`` before the limit."""
+    n = q.shape[1]
+    ratio = _norm(w.force) / ag.mu[i]
+    if mode == MODE_CBF:
+        ratio = min(ratio, 1.0)  # the QP keeps ||u|| <= mu: above only by rounding
+    window[i, MAX_RATIO] = max(window[i, MAX_RATIO], ratio)
+    if ratio > 1.0:
+        for k in range(n):
+            w.force[k] /= ratio
+        counts[i, 0] += 1
+    if mode == MODE_ADDITIVE:
+        avoid = 0.0
+        for k in range(n):
+            w.dv[k] = w.force[k] - w.policy[k]
+            avoid += ua[i, k] ** 2
+        if avoid > 0.0 or ratio > 1.0:  # the avoidance term acted or the clip bound
+            window[i, SHIELD_ACTIVE] = 1.0
+        window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], _norm(w.dv) / ag.mu[i])
+    acceleration(ag.kind[i], ag.vp, q, v, i, w.force, w.acc)
+    for k in range(n):
+        v[i, k] += dt * w.acc[k]
+        q[i, k] += dt * v[i, k]
+    return ratio
+
+
+@njit(cache=True)
+def _pay_from_tank(v, store, store_cap, i, s, ratio, ag, cfg, dt, w):
+    """``MODE_TANK``: debit agent i's tank with the work of the applied ``s u^L`` over the step and
+    credit it with the share ``cfg.refill`` of the damping's, floored at 0 and capped."""
+    work = 0.0
+    damping = 0.0
+    scale = 1.0 / max(ratio, 1.0)
+    for k in range(v.shape[1]):
+        mean = 0.5 * (w.old[k] + v[i, k])
+        work += s * w.policy[k] * scale * mean
+        damping += ag.kappa[i] * w.old[k] * scale * mean
+    level = store[i] - dt * (work - cfg.refill * damping) / ag.mubar[i]
+    store[i] = min(max(level, 0.0), store_cap[i])
+
+
+@njit(cache=True)
+def _progress_setpoint(
+    q, v, qo, ua, store, store_cap, own, goal, goal_vel, tau, i, escape, speed_sq, ratio, ag, cfg, dt,
+    counts, window, w,
+):  # fmt: skip
+    """``MODE_LAW``: move agent i's set-point after its step: the rotation of eq. (22) when
+    ``escape``, else toward the goal at ``t0 + tau`` by eq. (6), or with ``cfg.banked`` toward its
+    lead point as far as its bank pays, after crediting the bank with what the agent dissipated
+    (module docstring); the window notes how far the rule held the set-point back."""
+    n = q.shape[1]
+    banked = cfg.banked
+    level = 0.0
+    vo = 0.0
+    kinetic = 0.0
+    if banked:  # credit what agent i dissipated: its own energy's fall plus its avoidance work
+        work = 0.0
+        for k in range(n):
+            work += ua[i, k] * 0.5 * (w.old[k] + v[i, k])
+        vo = _own_objective(q, qo, i, ag)  # at the old set-point
+        kinetic = kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
+        credit = own[i] - vo - kinetic + dt * work / (ag.mubar[i] * max(ratio, 1.0))
+        level = max(store[i] + (cfg.refill * credit if credit > 0.0 else credit), 0.0)
+    if escape:
+        if deadlock_rotate(q, qo, i, ag.kappa_o[i], dt, w.rotation) > 0.0:
+            counts[i, 1] += 1
+        if banked:  # the rotation keeps ||q_i - q^o_i|| up to rounding: evaluate it anyway
+            vo = _own_objective(q, qo, i, ag)
+    else:
+        for k in range(n):
+            w.target[k] = goal[i, k] + tau * goal_vel[i, k]
+        if banked:
+            for k in range(n):
+                w.force[k] = ua[i, k]  # the avoidance direction lead_target reads
+            scale = ag.mubar[i] * ag.beta[i]  # the objective's largest force
+            lead_target(
+                q, w.target, i, w.force, ag.lead[i], ag.crowd_lead[i], ag.turn[i], ag.keep_right[i], scale,
+                w.lead, w.lead_work,
+            )  # fmt: skip
+            for k in range(n):
+                w.target[k] = w.lead[k]
+        gap = 0.0
+        for k in range(n):
+            gap += (w.target[k] - qo[i, k]) ** 2
+        if banked:
+            level, moved, vo = bank_step(
+                q, qo, i, w.target, level, vo, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt
+            )  # fmt: skip
+        else:
+            budget = dissipation_budget(speed_sq, ag.mubar[i], ag.kappa[i], ag.eps_setpoint[i], dt)
+            moved = setpoint_step(q, qo, i, w.target, budget, ag.kappa_o[i], ag.alpha[i], ag.beta[i], dt)
+        held = math.sqrt(gap) * -math.expm1(-ag.kappa_o[i] * dt) - moved  # the budget held it back
+        if held > 1e-12 * (1.0 + math.sqrt(gap)):
+            window[i, SHIELD_ACTIVE] = 1.0
+            window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], held)
+    if banked:
+        store[i] = min(level, store_cap[i])
+        own[i] = vo + kinetic
 
 
 @njit(cache=True)

@@ -173,8 +173,8 @@ def lead_target(q, goal, i, push, lead, crowd_lead, turn, keep_right, force_scal
         sin_a = math.sin(angle) / w_norm
         if left <= keep_right * push_norm * w_norm:  # not pushed clearly to its left: keep right
             sin_a = -sin_a
-    for k in range(n):
-        out[k] = q[i, k] + lead * (cos_a * out[k] + sin_a * side[k])
+    for k in range(n):  # side is filled only when the target turns
+        out[k] = q[i, k] + lead * (cos_a * out[k] + sin_a * side[k] if angle > 0.0 else cos_a * out[k])
 
 
 @njit(cache=True)
