@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from lagav_env import checks
 from lagav_env._cli_checks import UsageError, entry_point, integer, out_folder
 from lagav_env.baselines.adversarial import CentroidAdversary, NearestNeighbourAdversary, RandomAdversary
 from lagav_env.baselines.common import ActionDict, Baseline, ObsDict
@@ -272,8 +273,8 @@ class MixedAdversary(Baseline):
 
     def __init__(self, env: Any, seed: int | None = None, window: int | None = None):
         super().__init__(env, seed)
-        if window is not None and window < 1:
-            raise ValueError(f"window must be a number of steps >= 1, got {window!r}")
+        if window is not None:
+            window = checks.integer("window", window, minimum=1, note="(steps)")
         children = np.random.SeedSequence(seed).spawn(len(self.MEMBERS))
         self.members = [
             cls(env, seed=np.random.default_rng(s)) for cls, s in zip(self.MEMBERS, children, strict=True)

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from lagav_env.saturation import saturate
 from lagav_env.shield import SHIELD_MODES
 
 #: Observations and actions as PettingZoo dicts: agent name -> array.
@@ -79,13 +80,6 @@ def read_observations(env: Any, observations: ObsDict) -> dict[str, np.ndarray]:
         )
     flat = np.stack([np.asarray(observations[a], dtype=float) for a in agents])
     return env.layout.unflatten(flat)
-
-
-def saturate(x: np.ndarray, limit: float | np.ndarray = 1.0) -> np.ndarray:
-    """Norm saturation of each row: ``x`` if ``||x|| <= limit``, else ``limit x / ||x||``."""
-    limit = np.broadcast_to(np.asarray(limit, dtype=float), x.shape[:-1])[..., None]
-    norm = np.linalg.norm(x, axis=-1, keepdims=True)
-    return np.where(norm > limit, x * (limit / np.maximum(norm, 1e-300)), x)
 
 
 def unit(x: np.ndarray) -> np.ndarray:

@@ -78,6 +78,7 @@ from typing import Any
 
 import numpy as np
 
+from lagav_env import checks
 from lagav_env._atomic import atomic_write
 from lagav_env._cli_checks import (
     Interrupted,
@@ -554,10 +555,8 @@ def evaluate(
     environment is skipped, with the reason in ``note``.
     """
     check_names(policies, shields, scenarios)
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+    episodes = checks.integer("episodes", episodes, minimum=1)
+    workers = checks.integer("workers", workers, minimum=1)
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; known: {list(BACKENDS)}")
     settings = tuple(sorted((overrides or {}).items()))

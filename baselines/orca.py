@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from lagav_env import checks
 from lagav_env.baselines.common import (
     ActionDict,
     Baseline,
@@ -15,6 +16,7 @@ from lagav_env.baselines.common import (
     to_action,
     unit,
 )
+from lagav_env.saturation import saturate
 
 #: Where empty neighbour slots wait, far outside any sensing radius (m).
 PARK = 1e6
@@ -80,18 +82,15 @@ class ORCAPolicy(Baseline):
                 'ORCAPolicy needs pyrvo, the RVO2 bindings: pip install "lagav_env[baselines]"'
             ) from err
         params = env.scenario.params
-        for name, value in (("max_speed", max_speed), ("slow_time", slow_time)):
-            if not value > 0:
-                raise ValueError(f"{name} must be a number > 0, got {value!r}")
-        for name, value in (("margin", margin), ("perturb", perturb)):
-            if not value >= 0:
-                raise ValueError(f"{name} must be >= 0, got {value!r}")
-        self.max_speed = float(max_speed)
-        self.slow_time = float(slow_time)
-        self.perturb = float(perturb)
-        self.time_horizon = 2.0 * params.R / max_speed if time_horizon is None else float(time_horizon)
-        if not self.time_horizon > 0:
-            raise ValueError(f"time_horizon must be a number > 0 (s), got {time_horizon!r}")
+        self.max_speed = checks.positive("max_speed", max_speed, note="(m/s)")
+        self.slow_time = checks.positive("slow_time", slow_time, note="(s)")
+        margin = checks.nonnegative("margin", margin)
+        self.perturb = checks.nonnegative("perturb", perturb, note="(m/s)")
+        self.time_horizon = (
+            2.0 * params.R / self.max_speed
+            if time_horizon is None
+            else checks.positive("time_horizon", time_horizon, note="(s)")
+        )
         self.radius = (1.0 + margin) * params.r / 2.0
         self.gain = np.array([a.vehicle.lam_lo for a in params.agents]) / env.dt
         # One simulator for all agents and steps: agent 0 is the one deciding, 1..K its neighbour
@@ -108,9 +107,7 @@ class ORCAPolicy(Baseline):
 
     def preferred_velocity(self, goal: np.ndarray) -> np.ndarray:
         """Toward the goal offsets ``goal`` (N, n) at ``max_speed``, slower within ``max_speed slow_time``."""
-        dist = np.linalg.norm(goal, axis=1, keepdims=True)
-        scale = np.minimum(self.max_speed / np.maximum(dist, 1e-300), 1.0 / self.slow_time)
-        return goal * scale
+        return saturate(goal / self.slow_time, self.max_speed)
 
     def orca_velocity(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """Each agent's ORCA velocity (N, 2) from its own named observation fields (see the class)."""

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from lagav_env import checks
 from lagav_env.baselines.common import ActionDict, Baseline, ObsDict, read_observations, to_action
 
 
@@ -27,9 +28,7 @@ class NaiveGoalSeeker(Baseline):
 
     def __init__(self, env: Any, seed: int | np.random.Generator | None = None, omega: float = 1.0):
         super().__init__(env, seed)
-        if not omega > 0:
-            raise ValueError(f"omega must be a positive natural frequency (rad/s), got {omega!r}")
-        self.omega = float(omega)
+        self.omega = checks.positive("omega", omega, note="(a natural frequency, rad/s)")
         self.inertia = np.array([a.vehicle.lam_hi for a in env.scenario.params.agents])
 
     def __call__(self, observations: ObsDict) -> ActionDict:

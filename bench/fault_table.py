@@ -41,6 +41,7 @@ from lagav_env.baselines.common import read_observations, to_action
 from lagav_env.baselines.registry import make_policy
 from lagav_env.control.faults import sensor_faults
 from lagav_env.control.robust import fault_reserve
+from lagav_env.saturation import saturate
 from lagav_env.shield import CertificateWarning, shield
 
 PRESETS = ("circle", "random")
@@ -66,9 +67,7 @@ def law_policy(env):
 
     def act(observations):
         goal = read_observations(env, observations)["goal"]  # q*_i - q_i
-        norm = np.linalg.norm(goal, axis=1, keepdims=True)
-        waypoint = goal * np.minimum(1.0, env.waypoint_range / np.maximum(norm, 1e-300))
-        return to_action(env, waypoint=waypoint)
+        return to_action(env, waypoint=saturate(goal, env.waypoint_range))
 
     return act
 

@@ -13,12 +13,14 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import os
 import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+from lagav_env import checks
 
 #: Exit codes: a usage error, an interrupt (128 + SIGINT).
 USAGE, INTERRUPTED = 2, 130
@@ -93,30 +95,31 @@ def out_file(path: str | os.PathLike, suffixes: tuple[str, ...], option: str = "
     return path
 
 
+def _argument(check: Callable[..., Any], text: str, value: Any, *args: Any) -> Any:
+    """``check("", value, *args)`` of :mod:`lagav_env.checks` as an argparse type: its error is an
+    ``ArgumentTypeError`` quoting ``text`` (argparse names the option)."""
+    try:
+        return check("", value, *args)
+    except checks.CheckError as err:
+        raise argparse.ArgumentTypeError(f"must {err.requirement}, got {text!r}") from None
+
+
+def _parsed(kind: type, text: str) -> Any:
+    """``kind(text)``, or ``text`` itself (which every check refuses) when it does not parse."""
+    try:
+        return kind(text)
+    except ValueError:
+        return text
+
+
 def integer(minimum: int) -> Callable[[str], int]:
     """An argparse type: an integer >= ``minimum``."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = None
-        if value is None or value < minimum:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
-        return value
-
-    return parse
+    return lambda text: _argument(checks.integer, text, _parsed(int, text), minimum)
 
 
 def seconds(text: str) -> float:
     """An argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
+    return _argument(checks.positive, text, _parsed(float, text))
 
 
 def plain(text: str) -> str:

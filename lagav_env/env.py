@@ -14,6 +14,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
+from lagav_env import checks
 from lagav_env.control.law import avoidance_sum
 from lagav_env.scenario import Scenario
 from lagav_env.sensing import ObservationLayout, base_layout, sense_neighbors
@@ -186,21 +187,15 @@ class LagavParallelEnv(ParallelEnv):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
-        self.dt = _positive("dt", options["dt"] if options["dt"] is not None else env_defaults["dt"])
+        self.dt = checks.positive("dt", options["dt"] if options["dt"] is not None else env_defaults["dt"])
         substeps = (
             options["substeps"] if options["substeps"] is not None else math.ceil(self.dt / DEFAULT_DT - 1e-9)
         )
-        if not (isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool) and substeps >= 1):
-            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
-        self.substeps = int(substeps)
+        self.substeps = checks.integer("substeps", substeps, 1)
         max_cycles = (
             options["max_cycles"] if options["max_cycles"] is not None else env_defaults["max_cycles"]
         )
-        if not (
-            isinstance(max_cycles, (int, np.integer)) and not isinstance(max_cycles, bool) and max_cycles >= 1
-        ):
-            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
-        self.max_cycles = int(max_cycles)
+        self.max_cycles = checks.integer("max_cycles", max_cycles, 1)
         if options["action_mode"] not in ("unit", "newton"):
             raise ValueError(f"action_mode must be 'unit' or 'newton', got {options['action_mode']!r}")
         self.action_mode = options["action_mode"]
@@ -213,18 +208,12 @@ class LagavParallelEnv(ParallelEnv):
         for key, value in given.items():
             if key not in REWARD_WEIGHTS:
                 raise ValueError(f"unknown reward weight {key!r}; known: {sorted(REWARD_WEIGHTS)}")
-            weights[key] = _finite(f"reward_weights[{key!r}]", value)
+            weights[key] = checks.finite(f"reward_weights[{key!r}]", value)
         self.reward_weights = weights
-        self.arrival_tolerance = _positive("arrival_tolerance", options["arrival_tolerance"])
-        if not isinstance(options["terminate_on_collision"], (bool, np.bool_)):
-            raise ValueError(
-                f"terminate_on_collision must be True or False, got {options['terminate_on_collision']!r}"
-            )
-        self.terminate_on_collision = bool(options["terminate_on_collision"])
-        self.obs_noise = _nonnegative("obs_noise", options["obs_noise"])
-        self.obs_dropout = _nonnegative("obs_dropout", options["obs_dropout"])
-        if self.obs_dropout >= 1:
-            raise ValueError(f"obs_dropout must lie in [0, 1), got {self.obs_dropout}")
+        self.arrival_tolerance = checks.positive("arrival_tolerance", options["arrival_tolerance"])
+        self.terminate_on_collision = checks.flag("terminate_on_collision", options["terminate_on_collision"])
+        self.obs_noise = checks.nonnegative("obs_noise", options["obs_noise"], note="(m)")
+        self.obs_dropout = checks.in_range("obs_dropout", options["obs_dropout"], 0, 1, high_open=True)
         self.method = options["method"]
 
         self.np_random, self._seed = seeding.np_random(None)
@@ -498,30 +487,6 @@ class LagavParallelEnv(ParallelEnv):
             }
         )
         return {a: obs[self.agent_name_mapping[a]] for a in self.agents}
-
-
-def _finite(name: str, value: Any) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value
-
-
-def _positive(name: str, value: Any) -> float:
-    value = _finite(name, value)
-    if value <= 0:
-        raise ValueError(f"{name} must be positive, got {value!r}")
-    return value
-
-
-def _nonnegative(name: str, value: Any) -> float:
-    value = _finite(name, value)
-    if value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return value
 
 
 def parallel_env(

@@ -7,7 +7,6 @@ one place and never typed in.
 
 from __future__ import annotations
 
-import math
 from collections import namedtuple
 from dataclasses import dataclass, replace
 from functools import cached_property
@@ -15,6 +14,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from lagav_env import checks
 from lagav_env.control import packing
 from lagav_env.vehicles import Vehicle
 
@@ -29,21 +29,6 @@ KernelAgents = namedtuple(
     "KernelAgents",
     "kind vp mu mubar kappa alpha beta eps_setpoint kappa_o delta upsilon lead turn crowd_lead keep_right",
 )
-
-
-def _finite(name: str, value: float, allowed: str = "be a finite number") -> float:
-    """``value`` as a float, or a ``ValueError``: ``"<name> must <allowed>, got <value>"``."""
-    number = isinstance(value, (int, float, np.integer, np.floating))
-    if isinstance(value, (bool, np.bool_)) or not (number and math.isfinite(value)):
-        raise ValueError(f"{name} must {allowed}, got {value!r}")
-    return float(value)
-
-
-def _positive(name: str, value: float) -> float:
-    allowed = "be a finite number > 0"
-    if _finite(name, value, allowed) <= 0:
-        raise ValueError(f"{name} must {allowed}, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -122,17 +107,16 @@ class AgentParams:
             "lead",
             "crowd_lead",
         ):
-            object.__setattr__(self, name, _positive(name, getattr(self, name)))
-        rules = {
-            "a": ("be >= 0 (eq. 7) and finite", lambda x: x >= 0),
-            "eps_setpoint": ("lie in (0, 1) (eq. 6)", lambda x: 0 < x < 1),
-            "turn": ("lie in [0, 90] degrees", lambda x: 0 <= x <= 90),
-            "keep_right": ("lie in [0, 1]", lambda x: 0 <= x <= 1),
+            object.__setattr__(self, name, checks.positive(name, getattr(self, name)))
+        ranged = {
+            "a": checks.nonnegative("a", self.a, note="(eq. 7)"),
+            "eps_setpoint": checks.in_range(
+                "eps_setpoint", self.eps_setpoint, 0, 1, low_open=True, high_open=True, note="(eq. 6)"
+            ),
+            "turn": checks.in_range("turn", self.turn, 0, 90, note="degrees"),
+            "keep_right": checks.in_range("keep_right", self.keep_right, 0, 1),
         }
-        for name, (allowed, ok) in rules.items():
-            value = _finite(name, getattr(self, name), allowed)
-            if not ok(value):
-                raise ValueError(f"{name} must {allowed}, got {getattr(self, name)!r}")
+        for name, value in ranged.items():
             object.__setattr__(self, name, value)
         veh = self.vehicle
         kappa_min = veh.gamma * veh.lam_hi / veh.lam_lo
@@ -199,19 +183,17 @@ class SwarmParams:
         object.__setattr__(self, "agents", tuple(self.agents))
         if len(self.agents) < 1:
             raise ValueError("agents must hold at least one AgentParams")
-        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < 2:
-            raise ValueError(f"n must be an integer >= 2, got {self.n!r}")
-        if not isinstance(self.deadlock_escape, (bool, np.bool_)):
-            raise ValueError(f"deadlock_escape must be True or False, got {self.deadlock_escape!r}")
+        object.__setattr__(self, "n", checks.integer("n", self.n, 2))
+        object.__setattr__(self, "deadlock_escape", checks.flag("deadlock_escape", self.deadlock_escape))
         for i, agent in enumerate(self.agents):
             if not isinstance(agent, AgentParams):
                 raise TypeError(f"agents[{i}] must be an AgentParams, got {agent!r}")
             veh_n = getattr(agent.vehicle, "n", self.n)
             if veh_n != self.n:
                 raise ValueError(f"agents[{i}].vehicle has dimension {veh_n}, the swarm has n = {self.n}")
-        r = _positive("r", self.r)
-        R = _finite("R", self.R)
-        h = _finite("h", self.h)
+        r = checks.positive("r", self.r)
+        R = checks.finite("R", self.R)
+        h = checks.finite("h", self.h)
         for name, value in (("r", r), ("R", R), ("h", h)):
             object.__setattr__(self, name, value)
         if not R > r:

@@ -50,6 +50,8 @@ from typing import Any
 
 import numpy as np
 
+from lagav_env import checks
+
 #: Default agent palette: matplotlib's ``tab10`` without its red (which marks collisions), then 15
 #: colours picked greedily to be as far as possible (in CIELAB) from those, white, black and red.
 DEFAULT_COLORS = (
@@ -111,13 +113,6 @@ def _matplotlib() -> tuple[Any, Any]:
     return Figure, FigureCanvasAgg
 
 
-def _positive(name: str, value: float) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
-    return value
-
-
 def _square(xmin: float, xmax: float, ymin: float, ymax: float) -> tuple[float, float, float, float]:
     """Widen the shorter side of a box about its centre so that the box is square."""
     cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
@@ -143,10 +138,9 @@ def agent_palette(N: int) -> np.ndarray:
     N : int
         Number of agents, ``>= 0``.
     """
-    if int(N) != N or N < 0:
-        raise ValueError(f"N must be a non-negative integer, got {N!r}")
-    out = [_hex_to_rgb(c) for c in DEFAULT_COLORS[: int(N)]]
-    for i in range(len(DEFAULT_COLORS), int(N)):
+    N = checks.integer("N", N, 0)
+    out = [_hex_to_rgb(c) for c in DEFAULT_COLORS[:N]]
+    for i in range(len(DEFAULT_COLORS), N):
         k = i - len(DEFAULT_COLORS)
         hue = 0.05 + 0.88 * ((k * _GOLDEN) % 1.0)  # hues 0.05 ... 0.93: no red
         lightness = (0.45, 0.62, 0.32)[k % 3]
@@ -219,17 +213,11 @@ class SwarmRenderer:
         axes: bool | None = None,
         labels: bool | None = None,
     ) -> None:
-        self.R = _positive("R", R)
-        self.r = _positive("r", r)
-        if int(n) != n or n < 2:
-            raise ValueError(f"n must be an integer >= 2 (the paper uses 2 or 3), got {n!r}")
-        self.n = int(n)
-        if int(size) != size or size < 16:
-            raise ValueError(f"size must be an integer number of pixels >= 16, got {size!r}")
-        self.size = int(size)
-        if int(trail) != trail or trail < 0:
-            raise ValueError(f"trail must be an integer >= 0 (0 draws no trail), got {trail!r}")
-        self.trail = int(trail)
+        self.R = checks.positive("R", R)
+        self.r = checks.positive("r", r)
+        self.n = checks.integer("n", n, 2, note="(the paper uses 2 or 3)")
+        self.size = checks.integer("size", size, 16, note="(pixels)")
+        self.trail = checks.integer("trail", trail, 0, note="(0 draws no trail)")
         if bounds is not None:
             b = tuple(float(v) for v in bounds)
             if len(b) != 4 or not all(math.isfinite(v) for v in b) or b[1] <= b[0] or b[3] <= b[2]:
@@ -812,9 +800,8 @@ def write_video(
     suffix = out.suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
         raise ValueError(f"cannot write {out.name!r}: the suffix must be .gif or .mp4, got {out.suffix!r}")
-    fps = _positive("fps", fps)
-    if int(colors) != colors or not 2 <= colors <= 255:
-        raise ValueError(f"colors must be an integer from 2 to 255, got {colors!r}")
+    fps = checks.positive("fps", fps)
+    colors = checks.integer("colors", colors, 2, 255)
     if suffix == ".mp4":
         try:
             import imageio.v2 as iio2

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lagav_env.saturation import saturate
 from lagav_env.scenario import Scenario
 from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD, Diagnostics, evaluate, kernel_config, run_steps
 
@@ -47,12 +48,6 @@ class Trajectory:
         return np.linalg.norm(self.q[k] - self.goals[k], axis=-1)
 
 
-def _saturate(u: np.ndarray, mu: np.ndarray) -> np.ndarray:
-    norm = np.linalg.norm(u, axis=-1)
-    scale = np.divide(mu, norm, out=np.ones_like(norm), where=norm > mu)
-    return u * scale[:, None]
-
-
 def simulate(
     scenario: Scenario,
     duration: float,
@@ -90,7 +85,7 @@ def simulate(
     def record(k: int, time: float) -> np.ndarray:
         u, _, _, V[k], nearest, _ = evaluate(state.q, state.v, state.qo, ag, cfg)
         rec["q"][k], rec["v"][k], rec["qo"][k] = state.q, state.v, state.qo
-        rec["u"][k] = _saturate(u, ag.mu)
+        rec["u"][k] = saturate(u, ag.mu)
         rec["goals"][k] = scenario.goal(time)
         bank[k] = state.store
         t[k] = time

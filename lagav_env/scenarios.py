@@ -98,7 +98,7 @@ from typing import Any
 
 import numpy as np
 
-from lagav_env import paper
+from lagav_env import checks, paper
 from lagav_env.control.design import size_alpha
 from lagav_env.params import SETPOINT_RULES, AgentParams, SwarmParams
 from lagav_env.scenario import Scenario, pair_distances
@@ -210,25 +210,6 @@ class Preset:
 # validation
 
 
-def _integer(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _real(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
-    return float(value)
-
-
-def _positive(name: str, value: Any, unit: str = "") -> float:
-    x = _real(name, value)
-    if x <= 0:
-        raise ValueError(f"{name} must be a positive number{unit}, got {value!r}")
-    return x
-
-
 def _choice(name: str, value: Any, choices: Sequence[Any]) -> Any:
     if not isinstance(value, str) or value not in choices:
         raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
@@ -238,15 +219,17 @@ def _choice(name: str, value: Any, choices: Sequence[Any]) -> Any:
 def _per_agent(name: str, value: Any, N: int) -> np.ndarray:
     """One positive number per agent from a number or a sequence of N numbers."""
     if isinstance(value, (numbers.Real, np.ndarray)) and np.ndim(value) == 0:
-        return np.full(N, _positive(name, value.item() if isinstance(value, np.ndarray) else value))
+        return np.full(N, checks.positive(name, value.item() if isinstance(value, np.ndarray) else value))
     if isinstance(value, str) or not isinstance(value, (Sequence, np.ndarray)):
-        raise ValueError(f"{name} must be a positive number or a sequence of N = {N} of them, got {value!r}")
+        raise ValueError(
+            f"{name} must be a finite number > 0 or a sequence of N = {N} of them, got {value!r}"
+        )
     if len(value) != N or np.ndim(value) != 1:
         raise ValueError(
             f"{name} must be one number or a sequence of N = {N} numbers (one per agent), "
             f"got {len(value)} entries"
         )
-    return np.array([_positive(f"{name}[{i}]", v) for i, v in enumerate(value)])
+    return np.array([checks.positive(f"{name}[{i}]", v) for i, v in enumerate(value)])
 
 
 def _vehicle(kind: str, mass: float, n: int) -> Vehicle:
@@ -258,9 +241,8 @@ def _vehicle(kind: str, mass: float, n: int) -> Vehicle:
 def _common(values: Mapping[str, Any]) -> dict[str, Any]:
     """Type-check the common overrides (ranges of physics parameters: AgentParams/SwarmParams)."""
     out = dict(values)
-    out["R"] = _positive("R", values["R"], " of metres")
-    out["r"] = _positive("r", values["r"], " of metres")
-    out["h"] = _positive("h", values["h"], " of metres")
+    for key in ("R", "r", "h"):
+        out[key] = checks.positive(key, values[key], note="(m)")
     for key in (
         "kappa",
         "beta",
@@ -275,14 +257,13 @@ def _common(values: Mapping[str, Any]) -> dict[str, Any]:
         "turn",
         "keep_right",
     ):
-        out[key] = _real(key, values[key])
+        out[key] = checks.finite(key, values[key])
     if values["alpha"] is not None:
-        out["alpha"] = _positive("alpha", values["alpha"], " (or None to size it by eq. (17))")
+        out["alpha"] = checks.positive("alpha", values["alpha"], note="(or None to size it by eq. (17))")
     _choice("packing", values["packing"], PACKINGS)
     _choice("vehicle", values["vehicle"], VEHICLES)
     _choice("setpoint", values["setpoint"], SETPOINT_RULES)
-    if not isinstance(values["deadlock_escape"], (bool, np.bool_)):
-        raise ValueError(f"deadlock_escape must be True or False, got {values['deadlock_escape']!r}")
+    out["deadlock_escape"] = checks.flag("deadlock_escape", values["deadlock_escape"])
     return out
 
 
@@ -355,7 +336,9 @@ def build_paper12(rng: np.random.Generator, alpha: Any, packing: Any) -> Scenari
     ``rng`` is unused: the example is deterministic.
     """
     del rng
-    return paper.section_vi(alpha=_positive("alpha", alpha), packing=_choice("packing", packing, PACKINGS))
+    return paper.section_vi(
+        alpha=checks.positive("alpha", alpha), packing=_choice("packing", packing, PACKINGS)
+    )
 
 
 def _ring_min_radius(N: int, separation: float) -> float:
@@ -372,16 +355,14 @@ def build_circle(rng: np.random.Generator, N: Any, radius: Any, jitter: Any, **c
     ``jitter`` (m, default 0: the same episode for every seed) moves each start and each goal by a
     uniform draw from the disc of that radius (from ``rng``), so that seeded episodes differ.
     """
-    N = _integer("N", N, 2)
-    jitter = _real("jitter", jitter)
-    if jitter < 0:
-        raise ValueError(f"jitter must be >= 0 m, got {jitter!r}")
+    N = checks.integer("N", N, 2)
+    jitter = checks.nonnegative("jitter", jitter, note="(m)")
     values = _common(common)
     R = values["R"]
     if radius is None:
         radius = max(MIN_RADIUS, _ring_min_radius(N, SEPARATION * R + 2 * jitter))
     else:
-        radius = _positive("radius", radius, " of metres")
+        radius = checks.positive("radius", radius, note="(m)")
         least = _ring_min_radius(N, R)
         if radius < least * (1 - 1e-12):
             raise ValueError(
@@ -447,10 +428,10 @@ def build_random(rng: np.random.Generator, N: Any, side: Any, **common: Any) -> 
     starts first, then goals, all from ``rng``). ``side`` defaults to ``max(30, 1.6 R sqrt(N))``
     (m), which leaves the sampler plenty of room; an infeasible ``side`` raises ``ValueError``.
     """
-    N = _integer("N", N, 2)
+    N = checks.integer("N", N, 2)
     values = _common(common)
     R = values["R"]
-    side = default_side(N, R) if side is None else _positive("side", side, " of metres")
+    side = default_side(N, R) if side is None else checks.positive("side", side, note="(m)")
     q0 = _sample_separated(rng, N, side, R, "starts")
     goals = _sample_separated(rng, N, side, R, "goals")
     return _assemble("random", values, q0, goals)
@@ -473,15 +454,15 @@ def build_crossing(rng: np.random.Generator, N: Any, angle: Any, spacing: Any, *
     travels ``2 f + (N/2 - 1) spacing``. ``rng`` is unused.
     """
     del rng
-    N = _integer("N", N, 2)
+    N = checks.integer("N", N, 2)
     if N % 2:
         raise ValueError(f"N must be even for crossing (two streams of N/2 agents), got {N}")
-    angle = _real("angle", angle)
-    if not 0 < angle < 180:
-        raise ValueError(f"angle must lie in (0, 180) degrees (the angle between the streams), got {angle!r}")
+    angle = checks.in_range(
+        "angle", angle, 0, 180, low_open=True, high_open=True, note="degrees (the angle between the streams)"
+    )
     values = _common(common)
     R = values["R"]
-    spacing = 1.5 * R if spacing is None else _positive("spacing", spacing, " of metres")
+    spacing = 1.5 * R if spacing is None else checks.positive("spacing", spacing, note="(m)")
     if spacing < R:
         raise ValueError(
             f"spacing must be >= R = {R} m so that agents in a stream start at least R apart, got {spacing!r}"
@@ -514,7 +495,7 @@ def build_sphere3d(rng: np.random.Generator, N: Any, radius: Any, **common: Any)
     through the centre (an isometry, so they are as far apart as the starts). ``rng`` is unused.
     """
     del rng
-    N = _integer("N", N, 2)
+    N = checks.integer("N", N, 2)
     values = _common(common)
     R = values["R"]
     unit = fibonacci_sphere(N)
@@ -522,7 +503,7 @@ def build_sphere3d(rng: np.random.Generator, N: Any, radius: Any, **common: Any)
     if radius is None:
         radius = max(MIN_RADIUS, SEPARATION * R / d_unit)
     else:
-        radius = _positive("radius", radius, " of metres")
+        radius = checks.positive("radius", radius, note="(m)")
         if radius < R / d_unit * (1 - 1e-12):
             raise ValueError(
                 f"radius must be >= {R / d_unit:.6g} m so that the {N} agents start at least R = {R} apart, "
@@ -572,11 +553,9 @@ def build_formation(rng: np.random.Generator, N: Any, speed: Any, heading: Any, 
     (uniform in the disk of radius ``0.2 R``, from ``rng``), so pairs start at least
     ``1.5 R - 0.4 R = 1.1 R`` apart.
     """
-    N = _integer("N", N, 2)
-    speed = _real("speed", speed)
-    if speed < 0:
-        raise ValueError(f"speed must be >= 0 m/s (the speed of the formation's centre), got {speed!r}")
-    heading = _real("heading", heading)
+    N = checks.integer("N", N, 2)
+    speed = checks.nonnegative("speed", speed, note="(m/s, the speed of the formation's centre)")
+    heading = checks.finite("heading", heading)
     values = _common(common)
     R = values["R"]
     offsets = grid_offsets(N, 1.5 * R)

@@ -96,6 +96,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils import BaseParallelWrapper
 
+from lagav_env import checks
 from lagav_env.control.cbf import DEFAULT_GAMMA, cbf_forces, qp_scratch
 from lagav_env.control.design import (
     Certificate,
@@ -108,6 +109,7 @@ from lagav_env.control.design import (
 from lagav_env.control.faults import is_perfect, sensor_faults
 from lagav_env.control.robust import fault_premises, fault_reserve
 from lagav_env.env import LagavParallelEnv
+from lagav_env.saturation import saturate
 from lagav_env.sensing import ObservationLayout
 from lagav_env.sim import (
     CBF_INFEASIBLE,
@@ -232,8 +234,7 @@ class ShieldedEnv(BaseParallelWrapper):
                 f"the shield defines its own actions in [-1, 1]^n; create the env with action_mode='unit', "
                 f"not {env.action_mode!r}"
             )
-        if not isinstance(strict, (bool, np.bool_)):
-            raise ValueError(f"strict must be True or False, got {strict!r}")
+        strict = checks.flag("strict", strict)
         if mode == "additive" and strict:
             raise ValueError(
                 "the additive shield has no guarantee, so strict=True cannot hold; use 'setpoint' or 'tank'"
@@ -243,10 +244,18 @@ class ShieldedEnv(BaseParallelWrapper):
                 f"the cbf shield has no certificate ({CBF_CAVEAT}), so strict=True cannot hold; use "
                 "'setpoint' or 'tank'"
             )
-        if not (isinstance(margin, (int, float)) and 0 < margin < 1):
-            raise ValueError(
-                f"margin must lie in (0, 1): it covers the discrete increase of W, got {margin!r}"
-            )
+        margin = checks.in_range(
+            "margin",
+            margin,
+            0,
+            1,
+            low_open=True,
+            high_open=True,
+            note="(it covers the discrete increase of W)",
+        )
+        refill = checks.in_range(
+            "refill", refill, 0, 1, note="(the share of dissipation that refills a tank or bank)"
+        )
         given = {
             "waypoint_range": waypoint_range,
             "tank_size": tank_size,
@@ -263,31 +272,30 @@ class ShieldedEnv(BaseParallelWrapper):
         unknown = sorted(set(sensing or ()) - SENSING_KEYS, key=str)
         if unknown:
             raise ValueError(f"unknown sensing option(s) {unknown}; allowed: {sorted(SENSING_KEYS)}")
-        if robust is not None and not isinstance(robust, (bool, np.bool_)):
-            raise ValueError(f"robust must be True or False, got {robust!r}")
+        robust = robust is not None and checks.flag("robust", robust)
         super().__init__(env)
         #: What the shield's pair terms read (:func:`lagav_env.control.faults.sensor_faults`); its
         #: seed is drawn per episode from the env's generator.
         self.sensor = sensor_faults(**(sensing or {}))
         #: Whether the certificate carries the robust margin for ``sensor`` (:mod:`lagav_env.control.robust`).
-        self.robust = bool(robust)
+        self.robust = robust
         self._sensor = self.sensor
         self.shield_mode = mode
-        self.strict = bool(strict)
-        self.margin = float(margin)
-        self.refill = float(refill)
+        self.strict = strict
+        self.margin = margin
+        self.refill = refill
         params = env.scenario.params
         self.waypoint_range = None
         if mode == "setpoint":
-            self.waypoint_range = _positive(
-                "waypoint_range", params.R if waypoint_range is None else waypoint_range
+            self.waypoint_range = checks.positive(
+                "waypoint_range", params.R if waypoint_range is None else waypoint_range, note="(m)"
             )
         self._tank_size = None if tank_size is None else tank_sizes(params, tank_size)
         modes = {"setpoint": MODE_LAW, "tank": MODE_TANK, "additive": MODE_ADDITIVE, "cbf": MODE_CBF}
         #: The gain of the CBF-QP's class-K function ``gamma h^3`` (cbf only, else None).
         self.cbf_gamma = None
         if mode == "cbf":
-            self.cbf_gamma = _positive("cbf_gamma", DEFAULT_GAMMA if cbf_gamma is None else cbf_gamma)
+            self.cbf_gamma = checks.positive("cbf_gamma", DEFAULT_GAMMA if cbf_gamma is None else cbf_gamma)
         gamma = DEFAULT_GAMMA if self.cbf_gamma is None else self.cbf_gamma
         self._cfg = kernel_config(params, env.method, modes[mode], self.refill, gamma)
         #: Newtons per unit of action, per agent, in the force modes (None for setpoint); the
@@ -378,8 +386,7 @@ class ShieldedEnv(BaseParallelWrapper):
     def step(self, actions: Mapping[str, Any]):
         env = self.env
         a = env._stack_actions(actions)
-        norm = np.linalg.norm(a, axis=1, keepdims=True)
-        a = a / np.maximum(norm, 1.0)  # norm saturation into the unit ball
+        a = saturate(a)  # into the unit ball, the direction kept
         if self.shield_mode == "setpoint":
             env._advance(self._cfg, goal=env._state.q + self.waypoint_range * a, sensor=self._sensor)
         else:
@@ -527,13 +534,3 @@ def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **op
     if unknown:
         raise ValueError(f"unknown shield option(s) {unknown}; allowed: {sorted(allowed)}")
     return ShieldedEnv(env, mode, strict, **options)
-
-
-def _positive(name: str, value: Any) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return value

@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from lagav_env import checks
 from lagav_env.control.cbf import DEFAULT_GAMMA, INFEASIBLE, cbf_forces_sensed, qp_scratch
 from lagav_env.control.faults import PERFECT, Sensor, is_perfect, perceived_avoidance, record
 from lagav_env.control.law import avoidance_sum, control_law
@@ -716,14 +717,8 @@ def kernel_config(
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)} ({MODES}), got {mode!r}")
-    if not (isinstance(refill, (int, float)) and 0.0 <= refill <= 1.0):
-        raise ValueError(
-            f"refill must lie in [0, 1] (the share of dissipation that refills a store), got {refill!r}"
-        )
-    if isinstance(cbf_gamma, bool) or not (
-        isinstance(cbf_gamma, (int, float)) and math.isfinite(cbf_gamma) and cbf_gamma > 0
-    ):
-        raise ValueError(f"cbf_gamma must be a finite number > 0, got {cbf_gamma!r}")
+    refill = checks.in_range("refill", refill, 0, 1, note="(the share of dissipation that refills a store)")
+    cbf_gamma = checks.positive("cbf_gamma", cbf_gamma)
     if mode == MODE_CBF and any(a.vehicle.kind != DOUBLE_INTEGRATOR for a in params.agents):
         raise ValueError(
             "the CBF-QP filter (Wang, Ames, Egerstedt 2017) is derived for double integrators with "
@@ -733,7 +728,7 @@ def kernel_config(
     R, h, r = float(params.R), float(params.h), float(params.r)
     banked = params.setpoint == "banked"
     return KernelConfig(
-        R, h, r, bool(params.deadlock_escape), method == "imex", banked, mode, float(refill), float(cbf_gamma)
+        R, h, r, bool(params.deadlock_escape), method == "imex", banked, mode, refill, cbf_gamma
     )
 
 

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from lagav_env import checks
+
 DOUBLE_INTEGRATOR = 0
 TERRAIN = 1
 N_VEHICLE_PARAMS = 3  # length of the per-agent parameter vector the kernel receives
@@ -122,15 +124,6 @@ def acceleration(kind, vp, q, v, i, u, out):
         out[k] = (out[k] - _slope(vp, i, q[i, k]) * gw / (1.0 + gg)) / m
 
 
-def _check_positive(name: str, value: float) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
-    value = float(value)
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
-    return value
-
-
 class Vehicle(ABC):
     """A Lagrangian vehicle model (eq. 1) with the bounds of Properties 2.2-2.3.
 
@@ -191,7 +184,7 @@ class DoubleIntegrator(Vehicle):
     kind = DOUBLE_INTEGRATOR
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "mass", _check_positive("mass", self.mass))
+        object.__setattr__(self, "mass", checks.positive("mass", self.mass))
 
     @property
     def params(self) -> np.ndarray:
@@ -226,9 +219,8 @@ class TerrainVehicle(Vehicle):
 
     def __post_init__(self) -> None:
         for name in ("mass", "amplitude", "wavenumber"):
-            object.__setattr__(self, name, _check_positive(name, getattr(self, name)))
-        if not isinstance(self.n, (int, np.integer)) or self.n < 1:
-            raise ValueError(f"n must be a positive integer, got {self.n!r}")
+            object.__setattr__(self, name, checks.positive(name, getattr(self, name)))
+        object.__setattr__(self, "n", checks.integer("n", self.n, 1))
 
     @property
     def params(self) -> np.ndarray:

@@ -20,11 +20,12 @@ from __future__ import annotations
 import difflib
 import json
 import math
-import numbers
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from lagav_env import checks
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -50,28 +51,26 @@ def _fail(name: str, allowed: str, value: Any) -> ConfigError:
     return ConfigError(f"{name} must be {allowed}, got {value!r}")
 
 
-def integer(minimum: int) -> Check:
-    def check(name: str, value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-            raise _fail(name, f"an integer >= {minimum}", value)
-        return int(value)
+def _config(check: Callable[..., Any], *args: Any, **kwargs: Any) -> Check:
+    """``check(name, value, *args, **kwargs)`` (:mod:`lagav_env.checks`), its error a :class:`ConfigError`."""
 
-    return check
+    def run(name: str, value: Any) -> Any:
+        try:
+            return check(name, value, *args, **kwargs)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
+
+    return run
+
+
+def integer(minimum: int) -> Check:
+    """An integer >= ``minimum`` (not a bool)."""
+    return _config(checks.integer, minimum)
 
 
 def real(low: float, high: float = math.inf, *, low_open: bool = False, high_open: bool = False) -> Check:
     """A finite number in the interval from ``low`` to ``high`` (open ends as flagged)."""
-    interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open or high == math.inf else ']'}"
-
-    def check(name: str, value: Any) -> float:
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-            raise _fail(name, f"a number in {interval}", value)
-        value = float(value)
-        if value < low or value > high or (low_open and value == low) or (high_open and value == high):
-            raise _fail(name, f"a number in {interval}", value)
-        return value
-
-    return check
+    return _config(checks.in_range, low, high, low_open=low_open, high_open=high_open)
 
 
 def optional(inner: Check) -> Check:
@@ -83,10 +82,8 @@ def optional(inner: Check) -> Check:
     return check
 
 
-def boolean(name: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise _fail(name, "true or false", value)
-    return value
+#: True or False (numpy bools too).
+boolean = _config(checks.flag)
 
 
 def choice(*options: str) -> Check:
@@ -115,10 +112,12 @@ def net_arch(name: str, value: Any) -> list[int] | dict[str, list[int]]:
     allowed = "a list of layer widths (integers >= 1) or a table {pi = [...], vf = [...]}"
 
     def widths(v: Any) -> list[int]:
-        ok = isinstance(v, Sequence) and not isinstance(v, str)
-        if not ok or not all(isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in v):
+        if not isinstance(v, Sequence) or isinstance(v, str):
             raise _fail(name, allowed, value)
-        return [int(w) for w in v]
+        try:
+            return [checks.integer(name, w, 1) for w in v]
+        except ValueError:
+            raise _fail(name, allowed, value) from None
 
     if isinstance(value, Mapping):
         if set(value) != {"pi", "vf"}:

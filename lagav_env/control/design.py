@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from lagav_env import checks
 from lagav_env.control.avoidance import avoidance_value
 from lagav_env.params import SwarmParams
 from lagav_env.scenario import Scenario, pair_distances
@@ -132,13 +133,6 @@ def _start_premises(params: SwarmParams, q: np.ndarray, speeds: np.ndarray) -> t
     }
 
 
-def _check_reserve(reserve: float) -> None:
-    if isinstance(reserve, bool) or not (
-        isinstance(reserve, (int, float)) and math.isfinite(reserve) and reserve >= 0
-    ):
-        raise ValueError(f"reserve must be a finite number >= 0, got {reserve!r}")
-
-
 def with_sensing(certificate: Certificate, premises: dict[str, bool]) -> Certificate:
     """``certificate`` that also needs the sensor ``premises`` (e.g.
     :func:`lagav_env.control.robust.fault_premises`) to hold."""
@@ -177,7 +171,7 @@ def certify(scenario: Scenario, eta0: np.ndarray | None = None, reserve: float =
     energy that a discrete run shows (``Diagnostics.max_energy_excess`` at the chosen step), so that
     the certificate covers the simulated run and not only the continuous law.
     """
-    _check_reserve(reserve)
+    reserve = checks.nonnegative("reserve", reserve)
     params = scenario.params
     state = scenario.initial_state()
     speeds = np.linalg.norm(state.v, axis=1)
@@ -214,8 +208,7 @@ def size_alpha(scenario: Scenario, form: str = "eq17", margin: float = 0.1) -> f
     Raises ``ValueError`` when no positive ``alpha`` exists (the initial kinetic and avoidance
     energy alone exceed the budget), saying by how much.
     """
-    if not 0 <= margin < 1:
-        raise ValueError(f"margin must lie in [0, 1), got {margin!r}")
+    margin = checks.in_range("margin", margin, 0, 1, high_open=True)
     params = scenario.params
     budget = (1 - margin) * barrier(params)
     if form == "eq17":
@@ -278,7 +271,7 @@ def tank_certificate(scenario: Scenario, tank_cap: np.ndarray, reserve: float = 
     form ``W(0) < (R + h)/2 - r``, each with ``reserve`` (>= 0) added to the left side. The
     actuation premises are those of Prop. 4.3(ii).
     """
-    _check_reserve(reserve)
+    reserve = checks.nonnegative("reserve", reserve)
     params = scenario.params
     tank_cap = tank_sizes(params, tank_cap)
     state = scenario.initial_state()
@@ -313,9 +306,8 @@ def size_tanks(scenario: Scenario, margin: float = 0.1, reserve: float = 0.0) ->
     sensing. Raises ``ValueError`` when the initial avoidance and kinetic energy alone use up the
     budget.
     """
-    if not 0 <= margin < 1:
-        raise ValueError(f"margin must lie in [0, 1), got {margin!r}")
-    _check_reserve(reserve)
+    margin = checks.in_range("margin", margin, 0, 1, high_open=True)
+    reserve = checks.nonnegative("reserve", reserve)
     params = scenario.params
     state = scenario.initial_state()
     budget = (1 - margin) * barrier(params) - reserve

@@ -31,6 +31,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from lagav_env import checks
 from lagav_env.control.avoidance import avoidance_scale
 
 #: Sensing faults of one swarm (:func:`sensor_faults` builds and checks one); ``seed`` (int >= 0)
@@ -50,22 +51,14 @@ def sensor_faults(noise: float = 0.0, vel_noise: float = 0.0, delay: int = 0, dr
                   seed: int = 0) -> Sensor:  # fmt: skip
     """A checked :data:`Sensor`: ``noise``, ``vel_noise`` finite and >= 0, ``delay`` an integer >= 0,
     ``dropout`` in [0, 1), ``seed`` an integer in [0, 2**63)."""
-    for name, value in (("noise", noise), ("vel_noise", vel_noise)):
-        if isinstance(value, bool) or not (
-            isinstance(value, (int, float, np.integer, np.floating)) and math.isfinite(value) and value >= 0
-        ):
-            raise ValueError(
-                f"sensor {name} must be a finite number >= 0 (a bound in m or m/s), got {value!r}"
-            )
-    if isinstance(delay, bool) or not (isinstance(delay, (int, np.integer)) and delay >= 0):
-        raise ValueError(f"sensor delay must be an integer >= 0 (kernel steps), got {delay!r}")
-    if isinstance(dropout, bool) or not (
-        isinstance(dropout, (int, float, np.integer, np.floating)) and 0 <= dropout < 1
-    ):
-        raise ValueError(f"sensor dropout must be a probability in [0, 1), got {dropout!r}")
-    if isinstance(seed, bool) or not (isinstance(seed, (int, np.integer)) and 0 <= seed < 2**63):
-        raise ValueError(f"sensor seed must be an integer in [0, 2**63), got {seed!r}")
-    return Sensor(float(noise), float(vel_noise), int(delay), float(dropout), int(seed))
+    bound = "(a bound in m or m/s)"
+    return Sensor(
+        checks.nonnegative("sensor noise", noise, note=bound),
+        checks.nonnegative("sensor vel_noise", vel_noise, note=bound),
+        checks.integer("sensor delay", delay, 0, note="(kernel steps)"),
+        checks.in_range("sensor dropout", dropout, 0, 1, high_open=True, note="(a probability)"),
+        checks.integer("sensor seed", seed, 0, 2**63 - 1),
+    )
 
 
 @njit(cache=True)

@@ -159,26 +159,26 @@ def test_overrides_need_a_preset_name(swarm):
 
 
 BAD_OPTIONS = [
-    ({"dt": 0}, r"dt must be positive, got 0"),
-    ({"dt": -0.1}, r"dt must be positive, got -0.1"),
-    ({"dt": float("nan")}, r"dt must be finite"),
-    ({"dt": "fast"}, r"dt must be a number, got 'fast'"),
-    ({"substeps": 0}, r"substeps must be a positive integer, got 0"),
-    ({"substeps": 2.5}, r"substeps must be a positive integer, got 2.5"),
-    ({"max_cycles": 0}, r"max_cycles must be a positive integer, got 0"),
-    ({"max_cycles": -3}, r"max_cycles must be a positive integer, got -3"),
-    ({"max_cycles": 10.0}, r"max_cycles must be a positive integer, got 10.0"),
+    ({"dt": 0}, r"dt must be a finite number > 0, got 0"),
+    ({"dt": -0.1}, r"dt must be a finite number > 0, got -0.1"),
+    ({"dt": float("nan")}, r"dt must be a finite number > 0, got nan"),
+    ({"dt": "fast"}, r"dt must be a finite number > 0, got 'fast'"),
+    ({"substeps": 0}, r"substeps must be an integer >= 1, got 0"),
+    ({"substeps": 2.5}, r"substeps must be an integer >= 1, got 2.5"),
+    ({"max_cycles": 0}, r"max_cycles must be an integer >= 1, got 0"),
+    ({"max_cycles": -3}, r"max_cycles must be an integer >= 1, got -3"),
+    ({"max_cycles": 10.0}, r"max_cycles must be an integer >= 1, got 10.0"),
     ({"action_mode": "foo"}, r"action_mode must be 'unit' or 'newton', got 'foo'"),
     ({"reward_weights": {"speed": 1.0}}, r"unknown reward weight 'speed'; known: \['arrival', 'collision'"),
-    ({"reward_weights": {"progress": float("inf")}}, r"reward_weights\['progress'\] must be finite"),
+    ({"reward_weights": {"progress": float("inf")}}, r"reward_weights\['progress'\] must be a finite number"),
     ({"obs_dropout": 1.0}, r"obs_dropout must lie in \[0, 1\), got 1.0"),
-    ({"obs_dropout": -0.5}, r"obs_dropout must be >= 0, got -0.5"),
-    ({"obs_noise": -0.01}, r"obs_noise must be >= 0, got -0.01"),
-    ({"arrival_tolerance": 0.0}, r"arrival_tolerance must be positive"),
+    ({"obs_dropout": -0.5}, r"obs_dropout must lie in \[0, 1\), got -0.5"),
+    ({"obs_noise": -0.01}, r"obs_noise must be a finite number >= 0 \(m\), got -0.01"),
+    ({"arrival_tolerance": 0.0}, r"arrival_tolerance must be a finite number > 0, got 0.0"),
     ({"render_mode": "foo"}, r"render_mode must be one of \['human', 'rgb_array'\] or None"),
     ({"method": "rk4"}, r"method must be one of \['explicit', 'imex'\], got 'rk4'"),
     ({"N": 1}, r"N must be an integer >= 2, got 1"),
-    ({"R": -1.0}, r"R must be a positive number of metres"),
+    ({"R": -1.0}, r"R must be a finite number > 0 \(m\), got -1.0"),
 ]
 
 
@@ -191,7 +191,7 @@ def test_bad_option_value(kwargs, message):
 @pytest.mark.parametrize("kwargs", [{"max_cycles": True}, {"substeps": True}])
 def test_booleans_are_not_counts(kwargs):
     """``max_cycles=True`` is not an episode length (the presets reject ``N=True`` the same way)."""
-    with pytest.raises(ValueError, match=r"must be a positive integer, got True"):
+    with pytest.raises(ValueError, match=r"must be an integer >= 1, got True"):
         lagav_env.parallel_env("circle", **kwargs)
 
 

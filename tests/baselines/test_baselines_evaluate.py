@@ -98,9 +98,9 @@ def test_unknown_names_give_an_error_naming_the_allowed_ones(option, value, mess
 
 
 def test_bad_counts_are_rejected():
-    with pytest.raises(ValueError, match="episodes must be >= 1"):
+    with pytest.raises(ValueError, match="episodes must be an integer >= 1"):
         ev.evaluate(["naive"], ["none"], ["circle"], 0)
-    with pytest.raises(ValueError, match="workers must be >= 1"):
+    with pytest.raises(ValueError, match="workers must be an integer >= 1"):
         ev.evaluate(["naive"], ["none"], ["circle"], 1, workers=0)
 
 

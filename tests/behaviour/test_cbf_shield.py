@@ -125,7 +125,7 @@ def test_it_reports_no_certificate_and_refuses_strict():
 
 def test_bad_options_are_rejected():
     base = lagav_env.parallel_env("circle", N=3)
-    with pytest.raises(ValueError, match="cbf_gamma must be a positive"):
+    with pytest.raises(ValueError, match=r"cbf_gamma must be a finite number > 0, got 0\.0"):
         lagav_env.shield(base, "cbf", cbf_gamma=0.0)
     with pytest.raises(ValueError, match="cbf_gamma applies to the 'cbf' shield only"):
         lagav_env.shield(base, "tank", cbf_gamma=1.0)

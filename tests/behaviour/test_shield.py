@@ -135,7 +135,7 @@ def test_bad_input_is_rejected_with_what_is_allowed():
         lagav_env.shield(base, "tank", tank=1.0)
     with pytest.raises(ValueError, match="no guarantee"):
         lagav_env.shield(base, "additive", strict=True)
-    with pytest.raises(ValueError, match="refill must lie in"):
+    with pytest.raises(ValueError, match=r"refill must lie in \[0, 1\] \(the share of dissipation.*got 1.5"):
         lagav_env.shield(base, "tank", refill=1.5)
     with pytest.raises(ValueError, match="action_mode='unit'"):
         lagav_env.shield(lagav_env.parallel_env("circle", N=3, action_mode="newton"), "tank")

@@ -28,8 +28,8 @@ from lagav_env.sim import MODE_TANK, Diagnostics, SwarmState, kernel_config, run
         ({"delay": 1.5}, "delay must be an integer >= 0"),
         ({"delay": -1}, "delay must be an integer >= 0"),
         ({"delay": True}, "delay must be an integer >= 0"),
-        ({"dropout": 1.0}, "dropout must be a probability in [0, 1)"),
-        ({"seed": -3}, "seed must be an integer in [0, 2**63)"),
+        ({"dropout": 1.0}, "sensor dropout must lie in [0, 1) (a probability), got 1.0"),
+        ({"seed": -3}, "sensor seed must be an integer in [0, 9223372036854775807], got -3"),
     ],
 )
 def test_bad_fault_bounds_are_refused(kwargs, says):

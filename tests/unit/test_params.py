@@ -48,7 +48,7 @@ def test_swarm_rejects(kw, message):
         ({"alpha": 0.0}, r"alpha must be a finite number > 0"),
         ({"beta": -1.0}, r"beta must be a finite number > 0"),
         ({"b": 0.0}, r"b must be a finite number > 0"),
-        ({"a": -0.1}, r"a must be >= 0"),
+        ({"a": -0.1}, r"a must be a finite number >= 0 \(eq. 7\), got -0.1"),
         ({"eps_setpoint": 1.0}, r"eps_setpoint must lie in \(0, 1\)"),
         ({"delta": 0.0}, r"delta must be a finite number > 0"),
         ({"lead": 0.0}, r"lead must be a finite number > 0"),
@@ -72,7 +72,7 @@ def test_kappa_must_dominate_coriolis():
 
 @pytest.mark.parametrize("mass", [0.0, -2.0, math.nan])
 def test_vehicle_mass(mass):
-    with pytest.raises(ValueError, match="mass must be a finite positive number"):
+    with pytest.raises(ValueError, match="mass must be a finite number > 0, got"):
         DoubleIntegrator(mass)
 
 

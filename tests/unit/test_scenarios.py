@@ -188,7 +188,7 @@ def test_heterogeneous_mass_and_mu():
     assert certify(scenario).collision_free
     with pytest.raises(ValueError, match=r"mass must be one number or a sequence of N = 12"):
         build("circle", mass=[1.0, 2.0])
-    with pytest.raises(ValueError, match=r"mu\[1\] must be a positive number"):
+    with pytest.raises(ValueError, match=r"mu\[1\] must be a finite number > 0, got -2.0"):
         build("circle", N=3, mu=[1.0, -2.0, 3.0])
 
 
@@ -223,26 +223,26 @@ def test_crossing_rejects_odd_n():
         ("circle", {"N": 1}, r"N must be an integer >= 2, got 1"),
         ("random", {"N": 4.0}, r"N must be an integer >= 2"),
         ("sphere3d", {"N": True}, r"N must be an integer >= 2"),
-        ("circle", {"radius": -1.0}, r"radius must be a positive number"),
+        ("circle", {"radius": -1.0}, r"radius must be a finite number > 0 \(m\), got -1.0"),
         ("circle", {"radius": 5.0}, r"radius must be >= 11.5911 m"),
         ("sphere3d", {"radius": 1.0}, r"radius must be >= "),
         ("crossing", {"angle": 180.0}, r"angle must lie in \(0, 180\) degrees"),
         ("crossing", {"angle": 0}, r"angle must lie in \(0, 180\) degrees"),
         ("crossing", {"spacing": 3.0}, r"spacing must be >= R = 6.0"),
-        ("random", {"side": 0.0}, r"side must be a positive number"),
+        ("random", {"side": 0.0}, r"side must be a finite number > 0 \(m\), got 0.0"),
         ("random", {"N": 30, "side": 10.0}, r"could not place 30 starts.*enlarge side"),
-        ("formation", {"speed": -0.1}, r"speed must be >= 0"),
-        ("formation", {"heading": float("nan")}, r"heading must be a finite real number"),
-        ("circle", {"R": -6.0}, r"R must be a positive number"),
-        ("circle", {"kappa": "fast"}, r"kappa must be a finite real number"),
-        ("circle", {"alpha": 0.0}, r"alpha must be a positive number"),
+        ("formation", {"speed": -0.1}, r"speed must be a finite number >= 0 \(m/s"),
+        ("formation", {"heading": float("nan")}, r"heading must be a finite number, got nan"),
+        ("circle", {"R": -6.0}, r"R must be a finite number > 0 \(m\), got -6.0"),
+        ("circle", {"kappa": "fast"}, r"kappa must be a finite number, got 'fast'"),
+        ("circle", {"alpha": 0.0}, r"alpha must be a finite number > 0 \(or None"),
         ("circle", {"vehicle": "car"}, r"vehicle must be one of \['double_integrator', 'terrain'\]"),
         ("circle", {"packing": "tight"}, r"packing must be one of \['valid', 'paper'\]"),
         ("circle", {"deadlock_escape": "yes"}, r"deadlock_escape must be True or False"),
         # ranges of physics parameters come from AgentParams / SwarmParams
         ("circle", {"h": 7.0}, r"h must lie in \[r, R\)"),
         ("circle", {"eps_setpoint": 1.5}, r"eps_setpoint must lie in \(0, 1\)"),
-        ("circle", {"a": -1.0}, r"a must be >= 0"),
+        ("circle", {"a": -1.0}, r"a must be a finite number >= 0"),
         ("random", {"vehicle": "terrain", "kappa": 0.001}, r"kappa must exceed gamma \* lam_hi / lam_lo"),
     ],
 )
@@ -279,5 +279,5 @@ def test_circle_jitter_makes_seeded_episodes_differ_and_keeps_them_apart():
     for s in (a, b):
         assert pair_distances(s.q0).min() >= s.params.R and pair_distances(s.goals).min() >= s.params.R
         assert np.abs(np.linalg.norm(s.q0, axis=1) - np.linalg.norm(plain[0].q0, axis=1)).max() > 0
-    with pytest.raises(ValueError, match="jitter must be >= 0"):
+    with pytest.raises(ValueError, match=r"jitter must be a finite number >= 0 \(m\), got -1.0"):
         make_scenario("circle", np.random.default_rng(0), jitter=-1.0)
