@@ -64,7 +64,7 @@ class AnalyticPolicy(Baseline):
 
     def __init__(self, env: Any, seed: int | np.random.Generator | None = None):
         super().__init__(env, seed)
-        if env.shield_mode != "setpoint" and env.scenario.moving_goals:
+        if env.action_kind != "waypoint" and env.scenario.moving_goals:
             raise Unsupported(
                 f"AnalyticPolicy keeps each set-point relative to a static goal; scenario "
                 f"{env.scenario.name!r} moves its goals, which would carry the set-points along without "
@@ -98,7 +98,7 @@ class AnalyticPolicy(Baseline):
 
     def __call__(self, observations: ObsDict) -> ActionDict:
         obs = read_observations(self.env, observations)
-        if self.env.shield_mode == "setpoint":
+        if self.env.action_kind == "waypoint":
             return to_action(self.env, waypoint=obs["goal"])
         if self.qo_offset is None or self.env.num_steps == 0:  # a new episode
             self.reset(observations)
@@ -122,7 +122,7 @@ class AnalyticPolicy(Baseline):
             ]
         )
         self._last = (speed**2, escape, ua)
-        return to_action(self.env, force=u if self.env.shield_mode in (None, "cbf") else uo)
+        return to_action(self.env, force=uo if self.env.adds_avoidance else u)
 
     def _advance_setpoints(
         self, goal: np.ndarray, vel: np.ndarray, speed_sq: np.ndarray, escape: np.ndarray, push: np.ndarray

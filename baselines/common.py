@@ -115,7 +115,7 @@ def to_action(env: Any, force: np.ndarray | None = None, waypoint: np.ndarray | 
     if (force is None) == (waypoint is None):
         raise ValueError("give exactly one intent: force=(N, n) newtons or waypoint=(N, n) metres")
     mode = env.shield_mode
-    if mode == "setpoint":
+    if env.action_kind == "waypoint":
         if waypoint is None:
             raise ValueError(
                 "set-point mode takes waypoints (the shield's law makes the force); this policy gives a "
@@ -138,6 +138,6 @@ def full_toward(env: Any, direction: np.ndarray) -> ActionDict:
     modes, a waypoint at full range (``waypoint_range``) in set-point mode; zero rows give zero
     actions."""
     direction = unit(np.asarray(direction, dtype=float))
-    if env.shield_mode == "setpoint":
+    if env.action_kind == "waypoint":
         return to_action(env, waypoint=direction * env.waypoint_range)
     return to_action(env, force=direction * env.force_limit[:, None])

@@ -133,6 +133,6 @@ class ORCAPolicy(Baseline):
     def __call__(self, observations: ObsDict) -> ActionDict:
         obs = read_observations(self.env, observations)
         v_orca = self.orca_velocity(obs)
-        if self.env.shield_mode == "setpoint":
+        if self.env.action_kind == "waypoint":
             return to_action(self.env, waypoint=self.env.waypoint_range / self.max_speed * v_orca)
         return to_action(self.env, force=self.gain[:, None] * (v_orca - obs["velocity"]))

@@ -34,7 +34,7 @@ class NaiveGoalSeeker(Baseline):
     def __call__(self, observations: ObsDict) -> ActionDict:
         obs = read_observations(self.env, observations)
         goal, vel = obs["goal"], obs["velocity"]
-        if self.env.shield_mode == "setpoint":
+        if self.env.action_kind == "waypoint":
             return to_action(self.env, waypoint=goal)
         w = self.omega
         return to_action(self.env, force=self.inertia[:, None] * (w * w * goal - 2.0 * w * vel))

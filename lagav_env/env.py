@@ -225,6 +225,8 @@ class LagavParallelEnv(ParallelEnv):
         #: No shield. Per agent: newtons per unit of action, and the largest force an action can
         #: ask for (the action is the whole force; the kernel limits it to mu).
         self.shield_mode: str | None = None
+        #: What an action sets (the whole force), and whether the kernel adds avoidance to it (no).
+        self.action_kind, self.adds_avoidance = "force", False
         self.force_scale = self.mu.copy() if self.action_mode == "unit" else np.ones(self.N)
         self.force_limit = self.mu.copy()
         self.possible_agents = [f"agent_{i}" for i in range(self.N)]

@@ -111,14 +111,11 @@ from lagav_env.control.robust import fault_premises, fault_reserve
 from lagav_env.env import LagavParallelEnv
 from lagav_env.saturation import saturate
 from lagav_env.sensing import ObservationLayout
+from lagav_env.shield_modes import MODE_ONLY_OPTIONS, SHIELD_MODES, SHIELD_MODES_BY_NAME
 from lagav_env.sim import (
     CBF_INFEASIBLE,
     MAX_DV,
     MAX_EXCESS,
-    MODE_ADDITIVE,
-    MODE_CBF,
-    MODE_LAW,
-    MODE_TANK,
     SHIELD_ACTIVE,
     SHIELD_DELTA,
     W_START,
@@ -126,13 +123,6 @@ from lagav_env.sim import (
     kernel_config,
 )
 
-SHIELD_MODES = {
-    "setpoint": "policy picks waypoints; the paper's law and its set-point rule do the rest (Prop. 4.3)",
-    "tank": "policy picks the objective force; energy tanks keep W non-increasing (tank certificate)",
-    "additive": "clip(u^L + u^a - kappa q'): NO guarantee, for comparison only",
-    "cbf": "policy picks the force; a per-agent CBF-QP (Wang, Ames, Egerstedt 2017) filters it: NOT "
-    "certified, safe only while every QP is feasible (infeasible QPs are counted); for comparison",
-}
 #: What the ``cbf`` shield's report says first: its guarantee is conditional.
 CBF_CAVEAT = "CBF: safe only while every QP is feasible; feasibility under ||u|| <= mu is not guaranteed"
 #: Default share of the damping's dissipation that refills a tank (rho, docs/design.md#tank-sizing).
@@ -194,15 +184,12 @@ class ConditionalGuarantee:
         )
 
 
-#: The options that only one shield mode takes (the others take every option of :func:`shield`).
 #: The keys of the ``sensing`` option: :func:`lagav_env.control.faults.sensor_faults`'s bounds.
 SENSING_KEYS = frozenset({"noise", "vel_noise", "delay", "dropout"})
-#: Options that only some modes take, and those modes.
-MODE_ONLY_OPTIONS = {
-    "waypoint_range": ("setpoint",),
-    "tank_size": ("tank",),
-    "cbf_gamma": ("cbf",),
-    "robust": ("setpoint", "tank"),
+#: Why a mode without a certificate cannot be strict.
+NO_CERTIFICATE = {
+    "additive": "no guarantee: it bounds the force, not the energy that brings agents together",
+    "cbf": CBF_CAVEAT,
 }
 
 
@@ -234,15 +221,12 @@ class ShieldedEnv(BaseParallelWrapper):
                 f"the shield defines its own actions in [-1, 1]^n; create the env with action_mode='unit', "
                 f"not {env.action_mode!r}"
             )
+        spec = SHIELD_MODES_BY_NAME[mode]
         strict = checks.flag("strict", strict)
-        if mode == "additive" and strict:
+        if strict and not spec.certified:
             raise ValueError(
-                "the additive shield has no guarantee, so strict=True cannot hold; use 'setpoint' or 'tank'"
-            )
-        if mode == "cbf" and strict:
-            raise ValueError(
-                f"the cbf shield has no certificate ({CBF_CAVEAT}), so strict=True cannot hold; use "
-                "'setpoint' or 'tank'"
+                f"the {mode} shield has no certificate ({NO_CERTIFICATE[mode]}), so strict=True cannot hold; "
+                "use 'setpoint' or 'tank'"
             )
         margin = checks.in_range(
             "margin",
@@ -280,7 +264,12 @@ class ShieldedEnv(BaseParallelWrapper):
         #: Whether the certificate carries the robust margin for ``sensor`` (:mod:`lagav_env.control.robust`).
         self.robust = robust
         self._sensor = self.sensor
+        #: The mode's description (:class:`lagav_env.shield_modes.ShieldMode`).
+        self.spec = spec
         self.shield_mode = mode
+        #: What an action sets: ``"waypoint"`` or ``"force"``; whether the kernel adds the
+        #: avoidance term and the damping to the policy's force.
+        self.action_kind, self.adds_avoidance = spec.action_kind, spec.adds_avoidance
         self.strict = strict
         self.margin = margin
         self.refill = refill
@@ -291,33 +280,28 @@ class ShieldedEnv(BaseParallelWrapper):
                 "waypoint_range", params.R if waypoint_range is None else waypoint_range, note="(m)"
             )
         self._tank_size = None if tank_size is None else tank_sizes(params, tank_size)
-        modes = {"setpoint": MODE_LAW, "tank": MODE_TANK, "additive": MODE_ADDITIVE, "cbf": MODE_CBF}
         #: The gain of the CBF-QP's class-K function ``gamma h^3`` (cbf only, else None).
         self.cbf_gamma = None
         if mode == "cbf":
             self.cbf_gamma = checks.positive("cbf_gamma", DEFAULT_GAMMA if cbf_gamma is None else cbf_gamma)
         gamma = DEFAULT_GAMMA if self.cbf_gamma is None else self.cbf_gamma
-        self._cfg = kernel_config(params, env.method, modes[mode], self.refill, gamma)
+        self._cfg = kernel_config(params, env.method, spec.kernel_mode, self.refill, gamma)
         #: Newtons per unit of action, per agent, in the force modes (None for setpoint); the
         #: actions are norm-saturated to the unit ball, so this is also the largest force asked for.
-        self.force_scale = {
-            "setpoint": None,
-            "tank": params.mubar * params.column("beta"),
-            "additive": params.column("mu"),
-            "cbf": params.column("mu"),
-        }[mode]
+        self.force_scale = None if spec.force_scale is None else spec.force_scale(params)
         self.force_limit = self.force_scale
-        self.banked = mode == "setpoint" and params.setpoint == "banked"
-        setpoint_fields = (("setpoint", (env.n,)),) + ((("bank", (1,)),) if self.banked else ())
-        extra = {"setpoint": setpoint_fields, "tank": (("tank", (1,)),), "additive": (), "cbf": ()}[mode]
+        #: The energy store the observation and info report (``"bank"``, ``"tank"`` or None).
+        self.store = spec.store_for(params)
+        self.banked = self.store == "bank"
+        extra = (("setpoint", (env.n,)),) if spec.action_kind == "waypoint" else ()
+        extra += ((self.store, (1,)),) if self.store else ()
         self.layout = ObservationLayout(env.layout.fields + extra)
         self.observation_bounds = dict(env.observation_bounds)
-        if mode in ("setpoint", "tank"):
+        if spec.certified:
             eta = max(agent.eta for agent in params.agents)  # Prop. 4.4: ||q_i'|| <= eta_i
-            fill = {"setpoint": "bank", "tank": "tank"}[mode]
             self.observation_bounds.update(velocity=(-eta, eta), neighbors_vel=(-2 * eta, 2 * eta))
-            if mode == "tank" or self.banked:
-                self.observation_bounds[fill] = (0.0, 1.0)
+        if self.store:
+            self.observation_bounds[self.store] = (0.0, 1.0)
         self._obs_low, self._obs_high = self.layout.bounds(self.observation_bounds)
         self._obs_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         self._warned = False
@@ -359,22 +343,12 @@ class ShieldedEnv(BaseParallelWrapper):
             self.sensor if perfect else self.sensor._replace(seed=int(env.np_random.integers(2**63)))
         )
         env._state.start_sensing(self.sensor.delay)
-        reserve = self._fault_reserve()
-        self.certificate = None
-        if self.shield_mode == "setpoint":
-            self.certificate = certify(scenario, reserve=reserve)
-        elif self.shield_mode == "tank":
-            self.tank_cap = self._size_tanks(scenario, reserve)
-            env._state.store[:] = self.tank_cap
-            env._state.store_cap[:] = self.tank_cap
-            self.certificate = tank_certificate(scenario, self.tank_cap, reserve)
-        elif self.shield_mode == "cbf":
-            self.certificate = ConditionalGuarantee(self._initial_barrier(), self.cbf_gamma)
-        if self.shield_mode in ("setpoint", "tank") and not perfect:
+        self.certificate = self._certificate(scenario, self._fault_reserve())
+        if self.spec.certified and not perfect:
             self.certificate = with_sensing(self.certificate, self._sensing_premises())
         self._infeasible_total[:] = 0
         self.certified = self.certificate is not None and self.certificate.collision_free
-        if self.shield_mode in ("setpoint", "tank") and not self.certified:
+        if self.spec.certified and not self.certified:
             self._report_uncertified(
                 f"the certificate does not hold for this initial state (failed: "
                 f"{', '.join(self.certificate.failed_premises) or 'the barrier inequality'}; W(0) = "
@@ -387,7 +361,7 @@ class ShieldedEnv(BaseParallelWrapper):
         env = self.env
         a = env._stack_actions(actions)
         a = saturate(a)  # into the unit ball, the direction kept
-        if self.shield_mode == "setpoint":
+        if self.action_kind == "waypoint":
             env._advance(self._cfg, goal=env._state.q + self.waypoint_range * a, sensor=self._sensor)
         else:
             env._advance(self._cfg, u_ext=self.force_scale[:, None] * a, sensor=self._sensor)
@@ -406,6 +380,20 @@ class ShieldedEnv(BaseParallelWrapper):
 
     # -- internals ----------------------------------------------------------------------------------
 
+    def _certificate(self, scenario, reserve: float) -> Certificate | ConditionalGuarantee | None:
+        """The mode's certificate for the reset's start (the tank mode fills its tanks first)."""
+        if self.shield_mode == "setpoint":
+            return certify(scenario, reserve=reserve)
+        if self.shield_mode == "tank":
+            state = self.env._state
+            self.tank_cap = self._size_tanks(scenario, reserve)
+            state.store[:] = self.tank_cap
+            state.store_cap[:] = self.tank_cap
+            return tank_certificate(scenario, self.tank_cap, reserve)
+        if self.shield_mode == "cbf":
+            return ConditionalGuarantee(self._initial_barrier(), self.cbf_gamma)
+        return None
+
     def _add_infos(self, infos: dict[str, dict], window: np.ndarray, w_increase: float, w_step: float):
         """Add the shield's keys to each agent's info from the step's per-agent ``window`` (zeros at
         reset, so the keys and their types are the same at reset and at every step)."""
@@ -415,16 +403,14 @@ class ShieldedEnv(BaseParallelWrapper):
             info["shield_active"] = bool(window[i, SHIELD_ACTIVE] > 0)
             info["shield_delta"] = float(window[i, SHIELD_DELTA])
             info["certified"] = self.certified
-            if self.shield_mode == "cbf":  # no energy to report; the QPs that failed instead
+            if not self.spec.tracks_energy:  # no energy to report (cbf); the QPs that failed instead
                 info["cbf_infeasible"] = int(window[i, CBF_INFEASIBLE])
                 info["cbf_infeasible_total"] = int(self._infeasible_total[i])
                 continue
             info["w_increase"] = float(w_increase)
             info["w_step_increase"] = float(w_step)
-            if self.shield_mode == "tank":
-                info["tank"] = float(env._state.store[i])
-            elif self.banked:
-                info["bank"] = float(env._state.store[i])
+            if self.store:
+                info[self.store] = float(env._state.store[i])
 
     def _initial_barrier(self) -> float:
         """The smallest ``h_ij`` over the pairs within R at the current state (the CBF-QP's own)."""
@@ -477,21 +463,19 @@ class ShieldedEnv(BaseParallelWrapper):
 
     def _observe(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         env = self.env
-        if self.shield_mode in ("additive", "cbf"):
+        if len(self.layout.fields) == len(env.layout.fields):
             return observations
         state = env._state
-        fill = np.divide(state.store, state.store_cap, out=np.zeros(env.N), where=state.store_cap > 0)[
-            :, None
-        ]
-        if self.shield_mode == "setpoint":
-            extra = np.concatenate([state.qo - state.q, fill], axis=1) if self.banked else state.qo - state.q
-        else:
-            extra = fill
+        parts = [state.qo - state.q] if self.action_kind == "waypoint" else []
+        if self.store:  # the store's fill
+            fill = np.divide(state.store, state.store_cap, out=np.zeros(env.N), where=state.store_cap > 0)
+            parts.append(fill[:, None])
+        extra = np.concatenate(parts, axis=1)
         joined = {
             a: np.concatenate([obs, extra[env.agent_name_mapping[a]].astype(np.float32)])
             for a, obs in observations.items()
         }
-        if self.shield_mode in ("setpoint", "tank"):  # only these bound the speeds
+        if self.spec.certified:  # only these bound the speeds
             fast = np.abs(env._state.v).max(initial=0.0) > self.observation_bounds["velocity"][1]
             if fast or env.obs_noise > 0:  # else every entry is within its bounds: no per-agent check
                 for obs in joined.values():
@@ -521,7 +505,8 @@ def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **op
 
     Options: ``waypoint_range`` (m, setpoint; default R), ``tank_size`` (one number or N, tank;
     default sized at every reset by :func:`~lagav_env.control.design.size_tanks` with ``margin``),
-    ``margin`` (default 0.1), ``refill`` (tank; the share of damping that refills, default 1),
+    ``margin`` (default 0.1), ``refill`` (setpoint, tank: the share of the damping's dissipation
+    that refills a bank or tank, default 1),
     ``cbf_gamma`` (cbf; the gain of the class-K function in ``h' >= -gamma h^3``, s/m^2; default
     1e-3, see :data:`lagav_env.control.cbf.DEFAULT_GAMMA`; the reference's value is 1),
     ``sensing`` (a mapping of fault bounds read by every pair term: ``noise`` m, ``vel_noise`` m/s,
