@@ -132,18 +132,22 @@ TEST_SELECTION = {
     "lagav_env/control/law.py": [
         "tests/unit/test_setpoint_boundaries.py",
         "tests/unit/test_objective_avoidance.py",
+        "tests/unit/test_neighbors.py",
+        "tests/unit/test_mutants_law_packing.py",
         "tests/unit/test_certificate_verdict.py",
         "tests/unit/test_design.py",
         *_BANK_CLOSED_LOOP,
     ],
     "lagav_env/control/avoidance.py": [
         "tests/unit/test_objective_avoidance.py",
+        "tests/unit/test_mutants_avoidance_objective.py",
         "tests/unit/test_certificate_verdict.py",
         "tests/unit/test_design.py",
         *_BANK_CLOSED_LOOP,
     ],
     "lagav_env/control/objective.py": [
         "tests/unit/test_objective_avoidance.py",
+        "tests/unit/test_mutants_avoidance_objective.py",
         "tests/unit/test_setpoint.py",
         "tests/unit/test_design.py",
         *_BANK_DIRECT,
@@ -151,11 +155,13 @@ TEST_SELECTION = {
     ],
     "lagav_env/control/packing.py": [
         "tests/unit/test_packing.py",
+        "tests/unit/test_mutants_law_packing.py",
         "tests/unit/test_params.py",
         "tests/unit/test_design.py",
     ],
     "lagav_env/sim.py": [
         "tests/unit/test_tank_scale_corners.py",
+        "tests/unit/test_mutants_tank.py",
         "tests/unit/test_tank.py::test_tank_scale_is_the_largest_affordable_scale",
         *(
             f"tests/unit/test_tank.py::test_{name}"

@@ -3,9 +3,9 @@
 A configuration is a mapping ``section -> key -> value`` with the sections of :data:`SCHEMA`:
 
 * ``[env]``: ``view`` ("parallel": one SB3 slot per agent, parameters shared; "centralized": the
-  whole swarm as one Gymnasium agent), ``scenario`` (preset name), ``shield`` ("none", "setpoint",
-  "tank", "additive"), ``shield_strict``, and the free tables ``[env.overrides]`` (scenario
-  overrides and environment options, checked by the environment itself) and
+  whole swarm as one Gymnasium agent), ``scenario`` (preset name), ``shield`` ("none" or a mode of
+  :data:`lagav_env.shield_modes.SHIELD_MODES`), ``shield_strict``, and the free tables
+  ``[env.overrides]`` (scenario overrides and environment options, checked by the environment itself) and
   ``[env.shield_options]`` (checked by :func:`lagav_env.shield`);
 * ``[ppo]``: the SB3 PPO hyperparameters allowed here;
 * ``[run]``: length, seed, copies of the environment, normalisation, checkpoints, evaluation.
@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from lagav_env import checks
+from lagav_env.shield_modes import SHIELD_MODES
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -35,7 +36,7 @@ else:  # the same parser, from PyPI
 #: The configuration's free tables: passed on as keyword arguments, checked by their receiver.
 TABLES = ("env.overrides", "env.shield_options")
 VIEWS = ("parallel", "centralized")
-SHIELDS = ("none", "setpoint", "tank", "additive", "cbf")
+SHIELDS = ("none", *SHIELD_MODES)
 ACTIVATIONS = ("tanh", "relu")
 LR_SCHEDULES = ("constant", "linear")
 
