@@ -63,7 +63,7 @@ from lagav_env.baselines import AnalyticPolicy
 
 #: The baseline row: MPE2 simple_spread at this N with random actions.
 BASELINE_N = 12
-#: The issue's target: lagav circle at N = 12 at least this many times MPE2's steps/s.
+#: The target: lagav circle at N = 12 at least this many times MPE2's steps/s.
 TARGET_RATIO = 10.0
 
 Policy = Callable[[Mapping[str, Any]], dict[str, Any]]
