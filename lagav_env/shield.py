@@ -295,6 +295,8 @@ class ShieldedEnv(BaseParallelWrapper):
         self.banked = self.store == "bank"
         extra = (("setpoint", (env.n,)),) if spec.action_kind == "waypoint" else ()
         extra += ((self.store, (1,)),) if self.store else ()
+        #: Whether the observation gains fields beyond the plain env's (the set-point offset, a store's fill).
+        self._extends_observation = bool(extra)
         self.layout = ObservationLayout(env.layout.fields + extra)
         self.observation_bounds = dict(env.observation_bounds)
         if spec.certified:
@@ -463,7 +465,7 @@ class ShieldedEnv(BaseParallelWrapper):
 
     def _observe(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         env = self.env
-        if len(self.layout.fields) == len(env.layout.fields):
+        if not self._extends_observation:
             return observations
         state = env._state
         parts = [state.qo - state.q] if self.action_kind == "waypoint" else []
