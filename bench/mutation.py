@@ -153,6 +153,12 @@ TEST_SELECTION = {
         *_BANK_DIRECT,
         *_BANK_CLOSED_LOOP,
     ],
+    "lagav_env/control/faults.py": ["tests/unit/test_faults.py"],
+    "lagav_env/control/cbf.py": [
+        "tests/unit/test_cbf.py",
+        "tests/unit/test_faults.py::test_cbf_reads_through_the_faults",
+        "tests/behaviour/test_cbf_shield.py",
+    ],
     "lagav_env/control/packing.py": [
         "tests/unit/test_packing.py",
         "tests/unit/test_mutants_law_packing.py",

@@ -46,6 +46,28 @@ def test_generator_depends_only_on_its_coordinates_and_is_uniform():
     assert abs(u.mean() - 0.5) < 0.01 and abs(u.var() - 1 / 12) < 0.003
 
 
+_U64 = (1 << 64) - 1
+_GOLDEN = 0x9E3779B97F4A7C15
+
+
+def _splitmix64_finaliser(z: int) -> int:
+    """The published splitmix64 output function (Steele, Lea, Flood 2014), on Python ints."""
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _U64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _U64
+    return z ^ (z >> 31)
+
+
+def test_generator_is_splitmix64_keyed_by_its_coordinates():
+    # the first outputs of splitmix64 seeded with 0, as published with the algorithm
+    reference = [0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4, 0x06C45D188009454F]
+    assert [_splitmix64_finaliser(k * _GOLDEN & _U64) for k in (1, 2, 3)] == reference
+    for seed, tick, i, j, stream in [(0, 0, 0, 0, 0), (5, 7, 1, 2, 0), (2**63 - 1, 10**9, 49, 3, 8)]:
+        z = _splitmix64_finaliser((seed + _GOLDEN) & _U64)
+        for key in (tick, i, j, stream):
+            z = _splitmix64_finaliser(((z ^ key) + _GOLDEN) & _U64)
+        assert uniform(seed, tick, i, j, stream) == (z >> 11) / 2.0**53
+
+
 @pytest.mark.parametrize("n", [1, 2, 3])
 def test_noise_is_uniform_in_its_ball(n):
     out = np.empty(n)
