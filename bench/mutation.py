@@ -124,6 +124,7 @@ TEST_SELECTION = {
     ],
     "lagav_env/control/setpoint.py": [
         "tests/unit/test_setpoint_boundaries.py",
+        "tests/unit/test_mutants_setpoint.py",
         "tests/unit/test_setpoint.py",
         *_BANK_DIRECT,
         *_BANK_CERTIFY,

@@ -12,7 +12,15 @@ import pytest
 
 import lagav_env
 from lagav_env.baselines.registry import make_policy
-from lagav_env.control.faults import PERFECT, ball_sample, read_pair, record, sensor_faults, uniform
+from lagav_env.control.faults import (
+    PERFECT,
+    ball_sample,
+    is_perfect,
+    read_pair,
+    record,
+    sensor_faults,
+    uniform,
+)
 from lagav_env.control.packing import nbar_valid
 from lagav_env.control.robust import fault_premises, fault_reserve, reading_error, rise_rate, speed_bound
 from lagav_env.shield import CertificateWarning, shield
@@ -126,6 +134,13 @@ def test_noisy_reading_errs_by_at_most_the_bound():
     errors = np.array(errors)
     assert errors[:, 0].max() <= 0.25 * (1 + 1e-12) and errors[:, 0].max() > 0.2
     assert errors[:, 1].max() <= 0.5 * (1 + 1e-12) and errors[:, 1].max() > 0.4
+
+
+@pytest.mark.parametrize("fault", [{"noise": 0.1}, {"vel_noise": 0.1}, {"delay": 1}, {"dropout": 0.2}])
+def test_each_fault_alone_makes_the_sensor_imperfect(fault):
+    # the kernel skips the fault code for a perfect sensor: a fault it missed would go unread
+    assert is_perfect(PERFECT) and is_perfect(sensor_faults(seed=3))
+    assert not is_perfect(sensor_faults(**fault))
 
 
 def test_dropout_misses_a_reading_at_its_rate():
