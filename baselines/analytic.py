@@ -24,7 +24,7 @@ from lagav_env.control.setpoint import (
     near_deadlock,
     setpoint_step,
 )
-from lagav_env.sim import MODE_LAW, kernel_config
+from lagav_env.state import MODE_LAW, kernel_config
 
 
 class AnalyticPolicy(Baseline):

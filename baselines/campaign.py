@@ -7,7 +7,7 @@ is fixed at 12, ``crossing`` rounds N up to even), its geometry at 1.0-1.3 times
 spacing that keeps every pair R apart (so eq. (17)'s separation premise holds and the adversaries
 meet at once), random physics (R, r, h, per-agent masses and force limits, damping, terrain
 vehicles in a fifth of the starts) with ``alpha`` sized by the preset (``paper12``:
-:func:`~lagav_env.control.design.size_alpha` with the valid packing bound, or Table I as printed,
+:func:`~lagav_env.certificate.size_alpha` with the valid packing bound, or Table I as printed,
 uncertified, in half of its starts), and a policy: one of the adversaries of
 :mod:`lagav_env.baselines.adversarial`, ``mix-agent`` (each agent draws one adversary for the
 episode) or ``mix-window:W`` (each agent redraws its adversary every W steps).
@@ -164,7 +164,7 @@ def _draw_overrides(rng: np.random.Generator, scenario: str, N: int) -> dict[str
         if rng.random() < 0.5:
             return {}  # Table I as printed: not certified, counted apart
         base = make_scenario("paper12", np.random.default_rng(0), packing="valid")
-        from lagav_env.control.design import size_alpha
+        from lagav_env.certificate import size_alpha
 
         return {"packing": "valid", "alpha": size_alpha(base, "eq17", PAPER12_MARGIN)}
     common = _draw_physics(rng, N)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lagav_env.control.design import certify
+from lagav_env.certificate import certify
 from lagav_env.rollout import simulate
 from lagav_env.scenarios import PRESETS, make_scenario
 

@@ -17,7 +17,7 @@ empty and the episode is not certified). Per cell: the share of certified episod
 collision rate (episodes with a pair closer than r), the
 smallest pair distance, and the largest rise of ``W`` above ``W(0)`` (``info["w_increase"]``; the
 cbf shield tracks no energy). ``--robust K`` then runs K episodes of the tank shield with the
-robust margin (:mod:`lagav_env.control.robust`) at the largest noise it certifies, and counts
+robust margin (:mod:`lagav_env.robust`) at the largest noise it certifies, and counts
 certified episodes and collisions.
 
 Outputs: ``faults.csv`` (one row per cell), ``faults.md`` (the tables), ``faults.png`` (the plot)
@@ -40,7 +40,7 @@ import lagav_env
 from lagav_env.baselines.common import read_observations, to_action
 from lagav_env.baselines.registry import make_policy
 from lagav_env.control.faults import sensor_faults
-from lagav_env.control.robust import fault_reserve
+from lagav_env.robust import fault_reserve
 from lagav_env.saturation import saturate
 from lagav_env.shield import CertificateWarning, shield
 
@@ -217,7 +217,7 @@ def plot(rows: list[dict], path: Path) -> None:
 
 def robust_bound() -> float:
     """The largest noise (m, to 3 significant digits) whose robust margin fits the tank budget of
-    the circle start (bisection on :func:`~lagav_env.control.robust.fault_reserve`)."""
+    the circle start (bisection on :func:`~lagav_env.robust.fault_reserve`)."""
     env = lagav_env.parallel_env("circle", N=8, max_cycles=MAX_CYCLES)
     env.reset(seed=0)
     params, dt, horizon = env.scenario.params, env.dt / env.substeps, MAX_CYCLES * env.dt

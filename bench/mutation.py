@@ -1,6 +1,6 @@
 """Mutation testing of the certificate, the control law and the tank accounting, numba-aware.
 
-    python bench/mutation.py --files lagav_env/control/design.py --max-mutants 5     # smoke, ~1-2 min
+    python bench/mutation.py --files lagav_env/certificate.py --max-mutants 5     # smoke, ~1-2 min
     python bench/mutation.py --list                                 # the mutants of the default targets
     python bench/mutation.py --results out/mutation.csv             # all of them (resumable)
     python bench/mutation.py --results out/mutation.csv --retest survived --tests tests/unit
@@ -83,7 +83,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 
 DEFAULT_TARGETS = [
-    "lagav_env/control/design.py",
+    "lagav_env/certificate.py",
     "lagav_env/control/setpoint.py",
     "lagav_env/control/law.py",
     "lagav_env/control/avoidance.py",
@@ -115,7 +115,7 @@ _TANK_CERTIFY = [
     "tests/unit/test_tank.py::test_tank_certificate_names_what_fails",
 ]
 TEST_SELECTION = {
-    "lagav_env/control/design.py": [
+    "lagav_env/certificate.py": [
         "tests/unit/test_certificate_verdict.py",
         "tests/unit/test_design.py",
         *_TANK_CERTIFY,

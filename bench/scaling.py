@@ -76,7 +76,8 @@ def _measure_size(N: int, repeats: int, block: float) -> dict[str, float]:
     """Seconds per environment step of the raw kernel (with observations) and of ``parallel_env``."""
     from lagav_env import parallel_env
     from lagav_env.sensing import sense_neighbors
-    from lagav_env.sim import MODE_FORCE, Diagnostics, kernel_config, run_steps
+    from lagav_env.sim import run_steps
+    from lagav_env.state import MODE_FORCE, Diagnostics, kernel_config
 
     rng = np.random.default_rng(N)
     env = parallel_env("random", N=N)

@@ -21,7 +21,7 @@ import numpy as np
 from lagav_env import paper
 from lagav_env.reproduce import VARIANTS
 from lagav_env.rollout import simulate
-from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD
+from lagav_env.state import DEFAULT_DT, DEFAULT_METHOD
 
 
 def reference_workload() -> float:

@@ -22,7 +22,7 @@ import numpy as np
 
 from lagav_env import paper
 from lagav_env.rollout import simulate
-from lagav_env.sim import METHODS
+from lagav_env.state import METHODS
 
 
 def run(job: tuple[str, float, float]) -> dict:

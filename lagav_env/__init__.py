@@ -7,7 +7,8 @@ PettingZoo's registry (parallel and AEC) and, as a centralized single-agent view
 guarantee (:mod:`lagav_env.shield`).
 """
 
-from lagav_env.env import LagavParallelEnv, env, parallel_env
+from lagav_env.env import LagavParallelEnv
+from lagav_env.make import env, parallel_env
 from lagav_env.params import AgentParams, SwarmParams
 from lagav_env.registration import env_id, register_all
 from lagav_env.scenario import Scenario

@@ -28,7 +28,7 @@ from lagav_env._cli_checks import (
     run,
     seconds,
 )
-from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD, METHODS
+from lagav_env.state import DEFAULT_DT, DEFAULT_METHOD, METHODS
 
 #: What ``lagav reproduce`` writes into ``--out``.
 REPRODUCE_OUTPUTS = ("summary.json", "trajectories.npz", "fig3.png", "diagnostics.png")
@@ -151,7 +151,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _certify(args: argparse.Namespace) -> int:
-    from lagav_env.control.design import certify
+    from lagav_env.certificate import certify
 
     cert = certify(_scenario(args))
     print(json.dumps(cert.as_dict(), indent=2) if args.json else cert.report())

@@ -554,7 +554,7 @@ def plot_diagnostics(
         Where to save the figure; the format follows the suffix (PNG if there is none).
     barrier : float, optional
         The right side of the certificate's inequality (eq. (17): ``(R + h)/2 - r``,
-        :func:`lagav_env.control.design.barrier`), drawn as a line in panel 3.
+        :func:`lagav_env.certificate.barrier`), drawn as a line in panel 3.
     tolerance : float, default 0.5
         Arrival tolerance (m) drawn in panel 2.
     time_scale : {"auto", "linear", "symlog"}, default "auto"

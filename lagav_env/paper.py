@@ -9,7 +9,7 @@ they follow from these through Props. 4.3-4.4 and eq. (16) with eq. (15) as prin
 (``Nbar = 6``), which is why :func:`table_i` uses ``packing="paper"`` by default.
 
 The printed parameters do not satisfy the paper's own condition (17) (see
-:func:`lagav_env.control.design.certify`): the example is collision-free by experiment, not by
+:func:`lagav_env.certificate.certify`): the example is collision-free by experiment, not by
 Prop. 4.3.
 """
 

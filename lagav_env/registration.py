@@ -32,11 +32,11 @@ def register_all() -> list[str]:
         max_cycles = int(preset.env_defaults["max_cycles"])
         kwargs = {"scenario": name}
         if has_registry and id_ not in pettingzoo.parallel_registry:
-            pettingzoo.register("parallel", id_, entry_point="lagav_env.env:parallel_env", kwargs=kwargs,
+            pettingzoo.register("parallel", id_, entry_point="lagav_env.make:parallel_env", kwargs=kwargs,
                                 max_cycles=max_cycles)  # fmt: skip
         if has_registry and id_ not in pettingzoo.aec_registry:
             pettingzoo.register(
-                "aec", id_, entry_point="lagav_env.env:env", kwargs=kwargs, max_cycles=max_cycles
+                "aec", id_, entry_point="lagav_env.make:env", kwargs=kwargs, max_cycles=max_cycles
             )
         if id_ not in gymnasium.registry:
             # no max_episode_steps: the environment truncates itself at its own max_cycles, which

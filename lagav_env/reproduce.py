@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from lagav_env import paper
-from lagav_env.control.design import barrier, certify, size_alpha
+from lagav_env.certificate import barrier, certify, size_alpha
 from lagav_env.params import Packing, SetpointRule
 from lagav_env.rollout import Trajectory, simulate
 from lagav_env.scenario import Scenario
-from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD
+from lagav_env.state import DEFAULT_DT, DEFAULT_METHOD
 
 #: Times at which the summary reports every agent's distance to its goal (s).
 REPORT_TIMES = (400.0, 2200.0, 8800.0, 20_000.0)

@@ -10,7 +10,8 @@ import numpy as np
 
 from lagav_env.saturation import saturate
 from lagav_env.scenario import Scenario
-from lagav_env.sim import DEFAULT_DT, DEFAULT_METHOD, Diagnostics, evaluate, kernel_config, run_steps
+from lagav_env.sim import evaluate, run_steps
+from lagav_env.state import DEFAULT_DT, DEFAULT_METHOD, Diagnostics, kernel_config
 
 
 @dataclass(frozen=True)

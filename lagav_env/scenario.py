@@ -10,7 +10,7 @@ import numpy as np
 from lagav_env.control.objective import objective_value
 from lagav_env.control.setpoint import setpoint_initial
 from lagav_env.params import SwarmParams
-from lagav_env.sim import SwarmState
+from lagav_env.state import SwarmState
 from lagav_env.vehicles import kinetic_energy
 
 GoalPath = Callable[[float], np.ndarray]

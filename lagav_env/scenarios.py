@@ -69,7 +69,7 @@ key                 default               meaning
 
 With ``alpha=None`` the common ``alpha`` is sized by
 ``design.size_alpha(scenario, form="eq17", margin=0.1)``, so eq. (17) holds with 10 % margin
-at the preset's initial state and :func:`lagav_env.control.design.certify` proves the preset
+at the preset's initial state and :func:`lagav_env.certificate.certify` proves the preset
 collision-free (Prop. 4.3): every preset except ``paper12`` starts at rest with all pairs at least
 ``R`` apart. (Overriding ``packing="paper"`` or a large ``alpha`` voids that proof; ``certify``
 says which premise fails.)
@@ -99,7 +99,7 @@ from typing import Any
 import numpy as np
 
 from lagav_env import checks, paper
-from lagav_env.control.design import size_alpha
+from lagav_env.certificate import size_alpha
 from lagav_env.params import SETPOINT_RULES, AgentParams, SwarmParams
 from lagav_env.scenario import Scenario, pair_distances
 from lagav_env.vehicles import DoubleIntegrator, TerrainVehicle, Vehicle

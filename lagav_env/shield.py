@@ -7,7 +7,7 @@ environment step. Each agent's shield uses only its own state and the agents wit
 shields are as decentralized as the paper's law. The pair terms read the neighbours through the
 ``sensing`` faults (:mod:`lagav_env.control.faults`; perfect by default); imperfect sensing is
 certified only with ``robust=True``, which adds the robust margin of
-:mod:`lagav_env.control.robust` to the certificate and its premises (no dropout, bounded error).
+:mod:`lagav_env.robust` to the certificate and its premises (no dropout, bounded error).
 
 ========== ========================================= ============================================
 mode       the policy chooses (action in [-1, 1]^n)  guarantee
@@ -47,8 +47,8 @@ kernel's budgeted eq. (6) and its implicit objective term (``max_lyapunov_increa
 paper's run).
 
 What the shield cannot prove it says: on every reset it evaluates its mode's certificate for
-the actual initial state (:func:`lagav_env.control.design.certify` for ``setpoint``,
-:func:`~lagav_env.control.design.tank_certificate` for ``tank``), with ``mubar`` from the valid
+the actual initial state (:func:`lagav_env.certificate.certify` for ``setpoint``,
+:func:`~lagav_env.certificate.tank_certificate` for ``tank``), with ``mubar`` from the valid
 packing bound. ``strict=True`` raises with the failing conditions; otherwise it warns once and
 reports ``info[agent]["certified"] = False``. ``additive`` and ``cbf`` are never certified (and
 refuse ``strict=True``); ``cbf``'s ``certificate`` is a :class:`ConditionalGuarantee` that says
@@ -97,8 +97,7 @@ from gymnasium import spaces
 from pettingzoo.utils import BaseParallelWrapper
 
 from lagav_env import checks
-from lagav_env.control.cbf import DEFAULT_GAMMA, cbf_forces, qp_scratch
-from lagav_env.control.design import (
+from lagav_env.certificate import (
     Certificate,
     certify,
     size_tanks,
@@ -106,13 +105,14 @@ from lagav_env.control.design import (
     tank_sizes,
     with_sensing,
 )
+from lagav_env.control.cbf import DEFAULT_GAMMA, cbf_forces, qp_scratch
 from lagav_env.control.faults import is_perfect, sensor_faults
-from lagav_env.control.robust import fault_premises, fault_reserve
 from lagav_env.env import LagavParallelEnv
+from lagav_env.robust import fault_premises, fault_reserve
 from lagav_env.saturation import saturate
 from lagav_env.sensing import ObservationLayout
 from lagav_env.shield_modes import MODE_ONLY_OPTIONS, SHIELD_MODES, SHIELD_MODES_BY_NAME
-from lagav_env.sim import (
+from lagav_env.state import (
     CBF_INFEASIBLE,
     MAX_DV,
     MAX_EXCESS,
@@ -261,7 +261,7 @@ class ShieldedEnv(BaseParallelWrapper):
         #: What the shield's pair terms read (:func:`lagav_env.control.faults.sensor_faults`); its
         #: seed is drawn per episode from the env's generator.
         self.sensor = sensor_faults(**(sensing or {}))
-        #: Whether the certificate carries the robust margin for ``sensor`` (:mod:`lagav_env.control.robust`).
+        #: Whether the certificate carries the robust margin for ``sensor`` (:mod:`lagav_env.robust`).
         self.robust = robust
         self._sensor = self.sensor
         #: The mode's description (:class:`lagav_env.shield_modes.ShieldMode`).
@@ -506,7 +506,7 @@ def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **op
     """Wrap ``env`` in the shield ``mode`` (:data:`SHIELD_MODES`); see :mod:`lagav_env.shield`.
 
     Options: ``waypoint_range`` (m, setpoint; default R), ``tank_size`` (one number or N, tank;
-    default sized at every reset by :func:`~lagav_env.control.design.size_tanks` with ``margin``),
+    default sized at every reset by :func:`~lagav_env.certificate.size_tanks` with ``margin``),
     ``margin`` (default 0.1), ``refill`` (setpoint, tank: the share of the damping's dissipation
     that refills a bank or tank, default 1),
     ``cbf_gamma`` (cbf; the gain of the class-K function in ``h' >= -gamma h^3``, s/m^2; default
@@ -514,7 +514,7 @@ def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **op
     ``sensing`` (a mapping of fault bounds read by every pair term: ``noise`` m, ``vel_noise`` m/s,
     ``delay`` kernel steps, ``dropout`` probability; :mod:`lagav_env.control.faults`) and ``robust``
     (setpoint, tank: certify with the robust margin for those bounds over the episode's horizon,
-    :mod:`lagav_env.control.robust`; without it imperfect sensing is never certified).
+    :mod:`lagav_env.robust`; without it imperfect sensing is never certified).
     """
     allowed = {"waypoint_range", "tank_size", "margin", "refill", "cbf_gamma", "sensing", "robust"}
     unknown = sorted(set(options) - allowed)

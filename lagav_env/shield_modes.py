@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lagav_env.params import SwarmParams
-from lagav_env.sim import MODE_ADDITIVE, MODE_CBF, MODE_LAW, MODE_TANK
+from lagav_env.state import MODE_ADDITIVE, MODE_CBF, MODE_LAW, MODE_TANK
 
 
 @dataclass(frozen=True)

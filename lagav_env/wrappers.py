@@ -8,7 +8,8 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from lagav_env.env import LagavParallelEnv, parallel_env
+from lagav_env.env import LagavParallelEnv
+from lagav_env.make import parallel_env
 
 
 class CentralizedEnv(gymnasium.Env):

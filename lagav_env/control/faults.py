@@ -15,7 +15,7 @@ step ``t_c = c dt``:
 An agent's own state is exact. The energies (``V`` of eq. (18), the tank shield's ``W``), the
 distances and the costs the kernel reports are those of the true states: they are the audit, not
 what the agents know. How each fault raises ``W``, and the margin that restores a guarantee, are in
-:mod:`lagav_env.control.robust`.
+:mod:`lagav_env.robust`.
 
 The draws come from a counter-based generator: ``splitmix64`` of (seed, step, i, j, stream), so a
 reading depends on nothing but its coordinates. numba's ``np.random`` is one process-wide stream,

@@ -108,7 +108,7 @@ def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close):
     """Eqs. (3), (4), (9) at one state; fills ``uo``, ``ua``, ``u`` (N, n), ``nearest``, ``close`` (N,).
 
     ``ag`` is a :class:`lagav_env.params.KernelAgents` and ``cfg`` a
-    :class:`lagav_env.sim.KernelConfig` (radii ``R, h, r``). Returns ``V`` of eq. (18).
+    :class:`lagav_env.state.KernelConfig` (radii ``R, h, r``). Returns ``V`` of eq. (18).
     """
     N, n = q.shape
     V = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)

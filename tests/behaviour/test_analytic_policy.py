@@ -8,7 +8,8 @@ from lagav_env import paper
 from lagav_env.baselines import AnalyticPolicy
 from lagav_env.control.law import control_law, local_law
 from lagav_env.rollout import simulate
-from lagav_env.sim import Diagnostics, SwarmState, kernel_config, run_steps
+from lagav_env.sim import run_steps
+from lagav_env.state import Diagnostics, SwarmState, kernel_config
 
 
 def run_policy(env, policy, steps, seed=0):
@@ -111,7 +112,7 @@ def test_certified_analytic_policy_solves_the_circle_swap():
     obs, _ = env.reset(seed=0)
     policy = AnalyticPolicy(env)
     policy.reset(obs)
-    from lagav_env.control.design import certify
+    from lagav_env.certificate import certify
 
     assert certify(env.scenario).collision_free
     min_distance, steps = np.inf, 0

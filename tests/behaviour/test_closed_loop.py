@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from lagav_env import AgentParams, DoubleIntegrator, Scenario, SwarmParams, TerrainVehicle, paper
-from lagav_env.control.design import certify, size_alpha
+from lagav_env.certificate import certify, size_alpha
 from lagav_env.control.faults import PERFECT
 from lagav_env.rollout import simulate
-from lagav_env.sim import Diagnostics, SwarmState, advance_batch, kernel_config, run_steps
+from lagav_env.sim import advance_batch, run_steps
+from lagav_env.state import Diagnostics, SwarmState, kernel_config
 
 
 def head_on(deadlock_escape: bool, alpha: float | None = None) -> Scenario:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lagav_env import AgentParams, DoubleIntegrator, Scenario, SwarmParams, paper
-from lagav_env.control.design import certify, start_energy
+from lagav_env.certificate import certify, start_energy
 from lagav_env.control.objective import objective_value
 from lagav_env.control.setpoint import (
     bank_step,

@@ -18,8 +18,7 @@ import numpy as np
 import pytest
 
 from lagav_env import AgentParams, DoubleIntegrator, Scenario, SwarmParams
-from lagav_env.control.avoidance import avoidance_gradient, avoidance_scale, avoidance_slope, avoidance_value
-from lagav_env.control.design import (
+from lagav_env.certificate import (
     Certificate,
     Inequality,
     barrier,
@@ -30,6 +29,7 @@ from lagav_env.control.design import (
     tank_certificate,
     tank_sizes,
 )
+from lagav_env.control.avoidance import avoidance_gradient, avoidance_scale, avoidance_slope, avoidance_value
 from lagav_env.control.law import avoidance_sum
 
 R, H, R_MIN = 6.0, 5.0, 2.0

@@ -7,8 +7,8 @@ import pytest
 
 import lagav_env
 from lagav_env.baselines import AnalyticPolicy
+from lagav_env.certificate import certify
 from lagav_env.cli import main
-from lagav_env.control.design import certify
 from lagav_env.scenarios import make_scenario
 
 SWAP3 = {"starts": [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]], "goals": [[10.0, 0.0, 0.0], [0.0, 0.0, 0.0]]}

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lagav_env import paper
-from lagav_env.control.design import barrier, certify, lyapunov, size_alpha
+from lagav_env.certificate import barrier, certify, lyapunov, size_alpha
 from lagav_env.control.packing import nbar_paper, nbar_valid
 
 

@@ -1,5 +1,5 @@
 """Imperfect sensing inside the kernel (lagav_env.control.faults) and its robust margin
-(lagav_env.control.robust): the readings, the generator, the bound on W's rise, the shield options."""
+(lagav_env.robust): the readings, the generator, the bound on W's rise, the shield options."""
 
 from __future__ import annotations
 
@@ -14,9 +14,10 @@ import lagav_env
 from lagav_env.baselines.registry import make_policy
 from lagav_env.control.faults import PERFECT, ball_sample, read_pair, record, sensor_faults, uniform
 from lagav_env.control.packing import nbar_valid
-from lagav_env.control.robust import fault_premises, fault_reserve, reading_error, rise_rate, speed_bound
+from lagav_env.robust import fault_premises, fault_reserve, reading_error, rise_rate, speed_bound
 from lagav_env.shield import CertificateWarning, shield
-from lagav_env.sim import MODE_TANK, Diagnostics, SwarmState, kernel_config, run_steps
+from lagav_env.sim import run_steps
+from lagav_env.state import MODE_TANK, Diagnostics, SwarmState, kernel_config
 
 
 @pytest.mark.parametrize(

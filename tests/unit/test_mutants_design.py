@@ -1,4 +1,4 @@
-"""Known answers of the certificate (lagav_env.control.design) written to kill the mutants the
+"""Known answers of the certificate (lagav_env.certificate) written to kill the mutants the
 existing tests leave: the verdict's two routes taken one at a time, and a Certificate built
 directly with its defaults.
 
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from lagav_env import AgentParams, DoubleIntegrator, Scenario, SwarmParams
-from lagav_env.control.design import (
+from lagav_env.certificate import (
     Certificate,
     Inequality,
     certify,

@@ -1,4 +1,4 @@
-"""Known answers of the robust margin (lagav_env.control.robust) at hand-computed swarms, written to
+"""Known answers of the robust margin (lagav_env.robust) at hand-computed swarms, written to
 kill the mutants the sampled test of test_faults.py leaves: the second branch of the Lipschitz
 constant, the cap ``min(2, L eps)``, the readable-neighbour count, the refill < 1 bound, and the
 premises at their edges."""
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from lagav_env.control.faults import PERFECT, sensor_faults
-from lagav_env.control.robust import fault_premises, fault_reserve, rise_rate, speed_bound
 from lagav_env.params import AgentParams, SwarmParams
+from lagav_env.robust import fault_premises, fault_reserve, rise_rate, speed_bound
 from lagav_env.vehicles import DoubleIntegrator
 
 VALID_KEY = "mubar valid for the neighbours read within R"

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from lagav_env import AgentParams, DoubleIntegrator, SwarmParams
-from lagav_env.control.design import tank_energy
+from lagav_env.certificate import tank_energy
 
 
 def three_agents() -> SwarmParams:

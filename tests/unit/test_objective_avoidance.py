@@ -19,7 +19,7 @@ from lagav_env.control.avoidance import avoidance_slope, avoidance_value
 from lagav_env.control.law import avoidance_sum, control_law
 from lagav_env.control.objective import objective_slope, objective_value
 from lagav_env.params import AgentParams, SwarmParams
-from lagav_env.sim import kernel_config
+from lagav_env.state import kernel_config
 from lagav_env.vehicles import DoubleIntegrator, TerrainVehicle
 
 

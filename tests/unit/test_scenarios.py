@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lagav_env import paper
-from lagav_env.control.design import certify
+from lagav_env.certificate import certify
 from lagav_env.scenario import pair_distances
 from lagav_env.scenarios import PRESETS, Preset, make_scenario
 from lagav_env.vehicles import DoubleIntegrator, TerrainVehicle

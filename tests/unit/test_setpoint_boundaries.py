@@ -27,7 +27,7 @@ from lagav_env.control.setpoint import (
     lead_target,
     setpoint_step,
 )
-from lagav_env.sim import kernel_config
+from lagav_env.state import kernel_config
 
 ALPHA, BETA, KAPPA_O, DT = 1.0, 1.0, 8.0, 0.01
 

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 from lagav_env import AgentParams, DoubleIntegrator, Scenario, SwarmParams, TerrainVehicle
-from lagav_env.control.design import barrier, size_tanks, tank_certificate, tank_energy
-from lagav_env.sim import MODE_TANK, Diagnostics, SwarmState, kernel_config, run_steps, tank_scale
+from lagav_env.certificate import barrier, size_tanks, tank_certificate, tank_energy
+from lagav_env.sim import run_steps, tank_scale
+from lagav_env.state import MODE_TANK, Diagnostics, SwarmState, kernel_config
 
 
 def lone_agent(mass: float = 2.0, mu: float = 100.0, kappa: float = 3.0, vehicle=None) -> SwarmParams:

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from lagav_env import AgentParams, DoubleIntegrator, SwarmParams
-from lagav_env.sim import MODE_TANK, Diagnostics, SwarmState, kernel_config, run_steps, tank_scale
+from lagav_env.sim import run_steps, tank_scale
+from lagav_env.state import MODE_TANK, Diagnostics, SwarmState, kernel_config
 
 
 def coefficients(v, v_free, dv, uL, kappa, mubar, refill, dt):

@@ -28,8 +28,9 @@ from lagav_env import checks
 from lagav_env.control.avoidance import avoidance_value
 from lagav_env.params import SwarmParams
 from lagav_env.scenario import Scenario, pair_distances
-from lagav_env.sim import evaluate, kernel_config
+from lagav_env.sim import evaluate
 from lagav_env.sim import tank_energy as sim_tank_energy
+from lagav_env.state import kernel_config
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,7 @@ class Certificate:
     #: (the banked set-point rule) or ``"W(0) = V^a + tanks + KE"`` (the tank shield).
     form: str = "V(0)"
     #: The allowance added to both left sides (0: none): the discrete rise of the energy, plus under
-    #: imperfect sensing the robust margin (:func:`lagav_env.control.robust.fault_reserve`).
+    #: imperfect sensing the robust margin (:func:`lagav_env.robust.fault_reserve`).
     reserve: float = 0.0
     #: Premises about the sensors (:func:`with_sensing`); empty for perfect sensing.
     sensing: dict = field(default_factory=dict)
@@ -135,7 +136,7 @@ def _start_premises(params: SwarmParams, q: np.ndarray, speeds: np.ndarray) -> t
 
 def with_sensing(certificate: Certificate, premises: dict[str, bool]) -> Certificate:
     """``certificate`` that also needs the sensor ``premises`` (e.g.
-    :func:`lagav_env.control.robust.fault_premises`) to hold."""
+    :func:`lagav_env.robust.fault_premises`) to hold."""
     failed = tuple(name for name, ok in premises.items() if not ok)
     return replace(certificate, sensing=dict(premises), failed_premises=certificate.failed_premises + failed)
 
