@@ -28,6 +28,8 @@ import math
 import numpy as np
 from numba import njit
 
+from lagav_env._jit import njit_leaf
+
 #: Swarms of fewer agents than ``CELL_LIST_MIN_N[n - 1]`` (n = 1, 2, 3 dimensions) use the all-pairs
 #: loops, which are faster there (measured crossover of the avoidance sum at the random preset's
 #: density: about 40 agents in 2-D, 100 in 3-D; the sensing query crosses over earlier).
@@ -40,13 +42,13 @@ CELLS_PER_AGENT = 4
 _INSERTION_MAX = 32
 
 
-@njit(cache=True)
+@njit_leaf
 def use_cells(N, n):
     """Whether a swarm of ``N`` agents in ``n`` dimensions takes the cell list (else all pairs)."""
     return 1 <= n <= 3 and N >= CELL_LIST_MIN_N[n - 1]
 
 
-@njit(cache=True)
+@njit_leaf
 def distance(q, i, j):
     """``||q_i - q_j||`` summed in coordinate order, as every pair loop of the kernel computes it."""
     d = 0.0
@@ -133,7 +135,7 @@ def build_grid(q, R):
     return s, s / (1.0 + SLACK), dims, coord, start, members, lo
 
 
-@njit(cache=True)
+@njit_leaf
 def gather(grid, i, k, shell, out):
     """Write into ``out`` the agents other than ``i`` in the cells within Chebyshev distance ``k`` of
     i's cell (only those at distance exactly ``k`` if ``shell``), cell by cell; returns how many."""
@@ -154,7 +156,7 @@ def gather(grid, i, k, shell, out):
     return m
 
 
-@njit(cache=True)
+@njit_leaf
 def covered(q, i, grid, k):
     """Radius about agent i within which every agent lies in the block of cells within Chebyshev
     distance ``k`` of i's cell: the distance from ``q_i`` to the block's nearest face, in units of
@@ -170,7 +172,7 @@ def covered(q, i, grid, k):
     return radius
 
 
-@njit(cache=True)
+@njit_leaf
 def ring_nearest(q, i, grid, best, out):
     """The exact distance from agent i to its nearest other agent, given ``best``, the least distance
     to the agents of its ``3^n`` block: rings of cells farther out are searched until ``best`` is

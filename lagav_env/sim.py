@@ -46,6 +46,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from lagav_env._jit import njit_leaf
 from lagav_env.control.cbf import INFEASIBLE, cbf_forces_sensed, qp_scratch
 from lagav_env.control.faults import PERFECT, Sensor, is_perfect, perceived_avoidance, record
 from lagav_env.control.law import avoidance_sum, control_law
@@ -84,7 +85,7 @@ from lagav_env.state import (
 from lagav_env.vehicles import acceleration, kinetic_energy, mass_times
 
 
-@njit(cache=True)
+@njit_leaf
 def _norm(x):
     s = 0.0
     for k in range(x.shape[0]):
@@ -92,7 +93,7 @@ def _norm(x):
     return math.sqrt(s)
 
 
-@njit(cache=True)
+@njit_leaf
 def implicit_objective(kind, vp, q, v, qo, i, u, uo, mubar, alpha, beta, dt, acc, z):
     """Backward-Euler objective force of eq. (4) for agent ``i``; updates ``u``, ``uo`` (n,) in place.
 
@@ -125,7 +126,7 @@ def implicit_objective(kind, vp, q, v, qo, i, u, uo, mubar, alpha, beta, dt, acc
     return lands
 
 
-@njit(cache=True)
+@njit_leaf
 def tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt):
     """Largest ``s`` in [0, 1] for which the tank can pay for the objective force ``s u^L`` this step.
 
@@ -181,7 +182,7 @@ def tank_energy(q, v, store, ag, cfg):
     return _swarm_energy(q, v, store, ag, pair_sum)
 
 
-@njit(cache=True)
+@njit_leaf
 def _own_objective(q, qo, i, ag):
     """Agent i's ``V^o_i`` (eq. 5) at its position and set-point."""
     d = 0.0
@@ -190,7 +191,7 @@ def _own_objective(q, qo, i, ag):
     return objective_value(math.sqrt(d), ag.alpha[i], ag.beta[i])
 
 
-@njit(cache=True)
+@njit_leaf
 def _note_energy(W, t, dt, diag):
     """Fold the energy ``W`` (V of eq. (18) for the law) of the state at time ``t``, a step of
     ``dt`` after the last one noted, into ``diag``."""
@@ -361,7 +362,7 @@ def scratch_for(n):
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit_leaf
 def _law_force(q, v, qo, uo, ua, u, i, speed_sq, ag, cfg, dt, w):
     """``MODE_LAW``: agent i's force of eq. (3) into ``w.force`` (its objective term taken implicitly
     with ``cfg.implicit_objective``, :func:`implicit_objective`); returns whether the deadlock test
@@ -387,7 +388,7 @@ def _law_force(q, v, qo, uo, ua, u, i, speed_sq, ag, cfg, dt, w):
     return escape
 
 
-@njit(cache=True)
+@njit_leaf
 def _shielded_force(q, v, ua, u_ext, store, i, ag, cfg, dt, window, w):
     """``MODE_TANK`` / ``MODE_ADDITIVE``: ``w.force = s u^L + u^a - kappa q'`` with ``w.policy = u^L``
     (the tank's ``u^L`` projected into ``||u^L|| <= mubar beta``, ``s`` from :func:`tank_scale`; the
@@ -420,7 +421,7 @@ def _shielded_force(q, v, ua, u_ext, store, i, ag, cfg, dt, window, w):
     return s
 
 
-@njit(cache=True)
+@njit_leaf
 def _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w):
     """``MODE_CBF``: agent i's force is its CBF-QP's; the window notes the override and infeasibility."""
     n = u_ext.shape[1]
@@ -435,7 +436,7 @@ def _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w):
     window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], delta)
 
 
-@njit(cache=True)
+@njit_leaf
 def _actuate(q, v, ua, i, mode, ag, dt, counts, window, w):
     """The path every mode shares: the actuator limit of eq. (2) on ``w.force`` (noted in the window
     and counted), then eq. (1) by semi-implicit Euler. Returns ``||u_i|| / mu_i`` before the limit."""
@@ -463,7 +464,7 @@ def _actuate(q, v, ua, i, mode, ag, dt, counts, window, w):
     return ratio
 
 
-@njit(cache=True)
+@njit_leaf
 def _pay_from_tank(v, store, store_cap, i, s, ratio, ag, cfg, dt, w):
     """``MODE_TANK``: debit agent i's tank with the work of the applied ``s u^L`` over the step and
     credit it with the share ``cfg.refill`` of the damping's, floored at 0 and capped."""
@@ -478,7 +479,7 @@ def _pay_from_tank(v, store, store_cap, i, s, ratio, ag, cfg, dt, w):
     store[i] = min(max(level, 0.0), store_cap[i])
 
 
-@njit(cache=True)
+@njit_leaf
 def _progress_setpoint(
     q, v, qo, ua, store, store_cap, own, goal, goal_vel, tau, i, escape, speed_sq, ratio, ag, cfg, dt,
     counts, window, w,
@@ -537,7 +538,7 @@ def _progress_setpoint(
         own[i] = vo + kinetic
 
 
-@njit(cache=True)
+@njit_leaf
 def _note_distances(nearest, close, t, diag, window):
     """Fold one state's per-agent nearest distances and close counts (at time t) into the accumulators."""
     for i in range(nearest.shape[0]):

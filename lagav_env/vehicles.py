@@ -33,25 +33,26 @@ import numpy as np
 from numba import njit
 
 from lagav_env import checks
+from lagav_env._jit import njit_leaf
 
 DOUBLE_INTEGRATOR = 0
 TERRAIN = 1
 N_VEHICLE_PARAMS = 3  # length of the per-agent parameter vector the kernel receives
 
 
-@njit(cache=True)
+@njit_leaf
 def _slope(vp, i, x):
     """``g_k = df/dq_k`` of ``f = A sum_k cos(w q_k)`` at ``q_k = x``, agent ``i``."""
     return -vp[i, 1] * vp[i, 2] * math.sin(vp[i, 2] * x)
 
 
-@njit(cache=True)
+@njit_leaf
 def _curvature(vp, i, x):
     """``H_kk = d^2 f / dq_k^2`` at ``q_k = x`` (the Hessian of ``f`` is diagonal)."""
     return -vp[i, 1] * vp[i, 2] * vp[i, 2] * math.cos(vp[i, 2] * x)
 
 
-@njit(cache=True)
+@njit_leaf
 def kinetic_energy(kind, vp, q, v, i):
     """``1/2 q_i'^T M(q_i) q_i'`` of agent ``i`` (rows of ``q``, ``v``; ``vp`` holds one row per agent)."""
     vv = 0.0
@@ -87,7 +88,7 @@ def coriolis_matrix(kind, vp, q, v, i):
     return C
 
 
-@njit(cache=True)
+@njit_leaf
 def mass_times(kind, vp, q, i, x, out):
     """``out = M(q_i) x`` (``x``, ``out`` of length n)."""
     n = q.shape[1]
@@ -101,7 +102,7 @@ def mass_times(kind, vp, q, i, x, out):
             out[k] += vp[i, 0] * _slope(vp, i, q[i, k]) * gx
 
 
-@njit(cache=True)
+@njit_leaf
 def acceleration(kind, vp, q, v, i, u, out):
     """Forward dynamics of eq. (1) for agent ``i``: ``out = M^{-1} (u - C q_i') q_i'`` (``u`` of length n)."""
     m = vp[i, 0]
