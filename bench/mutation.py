@@ -84,6 +84,9 @@ REPO = Path(__file__).resolve().parent.parent
 
 DEFAULT_TARGETS = [
     "lagav_env/certificate.py",
+    "lagav_env/robust.py",
+    "lagav_env/control/faults.py",
+    "lagav_env/control/cbf.py",
     "lagav_env/control/setpoint.py",
     "lagav_env/control/law.py",
     "lagav_env/control/avoidance.py",
@@ -116,6 +119,7 @@ _TANK_CERTIFY = [
 ]
 TEST_SELECTION = {
     "lagav_env/certificate.py": [
+        "tests/unit/test_mutants_design.py",
         "tests/unit/test_certificate_verdict.py",
         "tests/unit/test_design.py",
         *_TANK_CERTIFY,
@@ -154,7 +158,8 @@ TEST_SELECTION = {
         *_BANK_DIRECT,
         *_BANK_CLOSED_LOOP,
     ],
-    "lagav_env/control/faults.py": ["tests/unit/test_faults.py"],
+    "lagav_env/robust.py": ["tests/unit/test_mutants_robust.py", "tests/unit/test_faults.py"],
+    "lagav_env/control/faults.py": ["tests/unit/test_mutants_faults.py", "tests/unit/test_faults.py"],
     "lagav_env/control/cbf.py": [
         "tests/unit/test_cbf.py",
         "tests/unit/test_faults.py::test_cbf_reads_through_the_faults",
