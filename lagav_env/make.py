@@ -1,7 +1,7 @@
 """The environment factories: :func:`parallel_env` and :func:`env`, shielded or not.
 
 They sit above both the environment (:mod:`lagav_env.env`) and its shields (:mod:`lagav_env.shield`),
-so neither of those imports the other's factory; the registry ids point here.
+so the environment never imports the shields that wrap it; the registry ids point here.
 """
 
 from __future__ import annotations
