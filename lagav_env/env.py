@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -12,13 +11,12 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from lagav_env import checks
 from lagav_env.control.law import avoidance_sum
+from lagav_env.episode import cap_actions, episode_spec, observations, rewards
 from lagav_env.scenario import Scenario
 from lagav_env.sensing import ObservationLayout, base_layout, sense_neighbors
 from lagav_env.sim import run_steps
 from lagav_env.state import (
-    DEFAULT_DT,
     MAX_CLOSE,
     MAX_RATIO,
     MODE_FORCE,
@@ -27,25 +25,6 @@ from lagav_env.state import (
     SwarmState,
     kernel_config,
 )
-
-#: Default reward weights (see the class docstring).
-REWARD_WEIGHTS = {"progress": 1.0, "arrival": 10.0, "collision": 10.0, "effort": 0.01, "time": 0.0}
-#: Actions whose largest entry exceeds this are shrunk along their direction first, so that neither
-#: ``||a||^2`` nor ``mu a`` can overflow (the norm saturation maps them to the same force anyway).
-ACTION_CAP = 1e100
-#: Environment options and their defaults; ``None`` takes the scenario preset's value.
-ENV_OPTIONS = {
-    "dt": None,
-    "substeps": None,
-    "max_cycles": None,
-    "action_mode": "unit",
-    "reward_weights": None,
-    "arrival_tolerance": 0.5,
-    "terminate_on_collision": False,
-    "obs_noise": 0.0,
-    "obs_dropout": 0.0,
-    "method": "imex",
-}
 
 
 class LagavParallelEnv(ParallelEnv):
@@ -68,7 +47,7 @@ class LagavParallelEnv(ParallelEnv):
     over the environment step ``dt`` and integrated in ``substeps`` kernel steps. Actions with
     NaN or infinite entries, the wrong shape, a non-numeric dtype, missing or unknown agents are
     rejected with a ``ValueError``; finite actions of any size keep their direction (one whose
-    largest entry exceeds ``ACTION_CAP`` is first shrunk to it, so nothing overflows).
+    largest entry exceeds ``lagav_env.episode.ACTION_CAP`` is first shrunk to it, so nothing overflows).
     ``info[agent]["saturated"]`` says when the norm saturation binds. ``reset`` defines no
     ``options`` and ignores a mapping's keys (PettingZoo's checkers pass some); it warns about
     keys that belong to the constructor (``N``, ``dt``, ...).
@@ -99,7 +78,8 @@ class LagavParallelEnv(ParallelEnv):
 
     ## Rewards
 
-    Per agent and step, with the weights ``reward_weights`` (defaults in ``REWARD_WEIGHTS``):
+    Per agent and step, with the weights ``reward_weights`` (defaults in
+    ``lagav_env.episode.REWARD_WEIGHTS``):
     ``progress * (d_prev - d) + arrival * [first arrival this step] - collision * cost
     - effort * (||u_i|| / mu_i)^2 * dt - time * [not within arrival_tolerance now] * dt``, where
     ``d`` is the distance to the goal; the arrival bonus is paid once per episode and agent. The
@@ -158,61 +138,16 @@ class LagavParallelEnv(ParallelEnv):
     }
 
     def __init__(self, scenario: str | Scenario = "circle", render_mode: str | None = None, **kwargs: Any):
-        from lagav_env import scenarios
-
-        options = {k: kwargs.pop(k, default) for k, default in ENV_OPTIONS.items()}
-        if isinstance(scenario, Scenario):
-            if kwargs:
-                raise ValueError(f"scenario overrides {sorted(kwargs)} need a preset name, not a Scenario")
-            self._preset_name, self._overrides = None, {}
-            self._overrides_allowed = ()
-            self._fixed = scenario
-            env_defaults = {"dt": scenarios.ENV_DT, "max_cycles": 500}
-        else:
-            if scenario not in scenarios.PRESETS:
-                raise ValueError(f"unknown scenario {scenario!r}; known: {sorted(scenarios.PRESETS)}")
-            preset = scenarios.PRESETS[scenario]
-            unknown = sorted(set(kwargs) - set(preset.defaults))
-            if unknown:
-                raise ValueError(
-                    f"unknown option(s) {unknown} for scenario {scenario!r}; environment options: "
-                    f"{sorted(ENV_OPTIONS)}; scenario overrides: {sorted(preset.defaults)}"
-                )
-            self._preset_name, self._overrides = scenario, dict(kwargs)
-            self._overrides_allowed = tuple(preset.defaults)
-            self._fixed = None
-            env_defaults = dict(preset.env_defaults)
+        spec = episode_spec(scenario, kwargs)
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
-        self.dt = checks.positive("dt", options["dt"] if options["dt"] is not None else env_defaults["dt"])
-        substeps = (
-            options["substeps"] if options["substeps"] is not None else math.ceil(self.dt / DEFAULT_DT - 1e-9)
-        )
-        self.substeps = checks.integer("substeps", substeps, 1)
-        max_cycles = (
-            options["max_cycles"] if options["max_cycles"] is not None else env_defaults["max_cycles"]
-        )
-        self.max_cycles = checks.integer("max_cycles", max_cycles, 1)
-        if options["action_mode"] not in ("unit", "newton"):
-            raise ValueError(f"action_mode must be 'unit' or 'newton', got {options['action_mode']!r}")
-        self.action_mode = options["action_mode"]
-        weights = dict(REWARD_WEIGHTS)
-        given = options["reward_weights"] if options["reward_weights"] is not None else {}
-        if not isinstance(given, Mapping):
-            raise ValueError(
-                f"reward_weights must be a mapping with keys from {sorted(REWARD_WEIGHTS)}, got {given!r}"
-            )
-        for key, value in given.items():
-            if key not in REWARD_WEIGHTS:
-                raise ValueError(f"unknown reward weight {key!r}; known: {sorted(REWARD_WEIGHTS)}")
-            weights[key] = checks.finite(f"reward_weights[{key!r}]", value)
-        self.reward_weights = weights
-        self.arrival_tolerance = checks.positive("arrival_tolerance", options["arrival_tolerance"])
-        self.terminate_on_collision = checks.flag("terminate_on_collision", options["terminate_on_collision"])
-        self.obs_noise = checks.nonnegative("obs_noise", options["obs_noise"], note="(m)")
-        self.obs_dropout = checks.in_range("obs_dropout", options["obs_dropout"], 0, 1, high_open=True)
-        self.method = options["method"]
+        self._episode = spec
+        self.dt, self.substeps, self.max_cycles = spec.dt, spec.substeps, spec.max_cycles
+        self.action_mode, self.reward_weights = spec.action_mode, dict(spec.reward_weights)
+        self.arrival_tolerance = spec.arrival_tolerance
+        self.terminate_on_collision = spec.terminate_on_collision
+        self.obs_noise, self.obs_dropout, self.method = spec.obs_noise, spec.obs_dropout, spec.method
 
         self.np_random, self._seed = seeding.np_random(None)
         self.scenario = self._build_scenario()
@@ -275,7 +210,7 @@ class LagavParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: Mapping | None = None):
         if options is not None and not isinstance(options, Mapping):
             raise ValueError(f"reset() options must be a mapping or None, got {options!r}")
-        misplaced = sorted(set(options or ()) & (set(ENV_OPTIONS) | set(self._overrides_allowed)), key=str)
+        misplaced = self._episode.misplaced_reset_options(options)
         if misplaced:
             warnings.warn(
                 f"reset() ignores options {misplaced}: environment options and scenario overrides go to "
@@ -323,22 +258,14 @@ class LagavParallelEnv(ParallelEnv):
         arrived = dist <= self.arrival_tolerance
         newly = arrived & ~self._reached
         self._reached |= arrived
-        w = self.reward_weights
-        effort = np.minimum(requested, 1.0) ** 2 * self.dt
-        reward = (
-            w["progress"] * (self._goal_dist - dist)
-            + w["arrival"] * newly
-            - w["collision"] * cost
-            - w["effort"] * effort
-            - w["time"] * ~arrived * self.dt
-        )
+        reward = rewards(self.reward_weights, self.dt, self._goal_dist, dist, newly, arrived, cost, requested)
         self._goal_dist = dist
         collided = bool(np.any(cost > 0))
         done = bool(np.all(arrived)) or (self.terminate_on_collision and collided)
         truncate = self.num_steps >= self.max_cycles
         observations = self._observe()
         agents = self.agents
-        rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
+        step_rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
         terminations = {a: done for a in agents}
         truncations = {a: truncate and not done for a in agents}
         infos = self._infos(cost, window[:, NEAREST], requested, arrived)
@@ -346,7 +273,7 @@ class LagavParallelEnv(ParallelEnv):
             self.agents = []
         if self.render_mode == "human":
             self.render()
-        return observations, rewards, terminations, truncations, infos
+        return observations, step_rewards, terminations, truncations, infos
 
     def _infos(self, cost, nearest, requested, arrived) -> dict[str, dict[str, Any]]:
         """The per-agent infos (see the class docstring) from per-agent arrays; the same keys and
@@ -409,11 +336,7 @@ class LagavParallelEnv(ParallelEnv):
     # -- internals ----------------------------------------------------------------------------------
 
     def _build_scenario(self) -> Scenario:
-        if self._fixed is not None:
-            return self._fixed
-        from lagav_env import scenarios
-
-        return scenarios.make_scenario(self._preset_name, self.np_random, **self._overrides)
+        return self._episode.build_scenario(self.np_random)
 
     def _index(self, agent: str) -> int:
         try:
@@ -456,11 +379,7 @@ class LagavParallelEnv(ParallelEnv):
         if not np.isfinite(raw).all():
             bad = self.possible_agents[int(np.argwhere(~np.isfinite(raw))[0, 0])]
             raise ValueError(f"action of {bad} must be finite, got {actions[bad]!r}")
-        peak = np.abs(raw).max(axis=1, keepdims=True)
-        huge = peak > ACTION_CAP
-        if huge.any():
-            raw = np.where(huge, raw / np.where(huge, peak, 1.0) * ACTION_CAP, raw)
-        return raw
+        return cap_actions(raw)
 
     def _observe(self) -> dict[str, np.ndarray]:
         q, v = self._state.q, self._state.v
@@ -468,22 +387,7 @@ class LagavParallelEnv(ParallelEnv):
         rel_vel = np.empty((self.N, self.K, self.n))
         mask = np.empty((self.N, self.K))
         self._in_range = sense_neighbors(q, v, self.scenario.params.R, rel_pos, rel_vel, mask)
-        if self.obs_dropout > 0:
-            mask *= self.np_random.random(mask.shape) >= self.obs_dropout
-        if self.obs_noise > 0:
-            rel_pos += self.np_random.normal(0.0, self.obs_noise, rel_pos.shape)
-            R = self.scenario.params.R
-            np.clip(rel_pos, -R, R, out=rel_pos)  # a sensor reports within its range
-            rel_vel += self.np_random.normal(0.0, self.obs_noise, rel_vel.shape)
-        rel_pos *= mask[..., None]
-        rel_vel *= mask[..., None]
-        obs = self._layout.flatten(
-            {
-                "goal": self.scenario.goal(self._state.t) - q,
-                "velocity": v,
-                "neighbors_pos": rel_pos,
-                "neighbors_vel": rel_vel,
-                "neighbors_mask": mask,
-            }
-        )
+        goal_offset = self.scenario.goal(self._state.t) - q
+        obs = observations(self._layout, goal_offset, v, rel_pos, rel_vel, mask, self.np_random,
+                           self.scenario.params.R, self.obs_noise, self.obs_dropout)  # fmt: skip
         return {a: obs[self.agent_name_mapping[a]] for a in self.agents}

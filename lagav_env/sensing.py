@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from lagav_env.neighbors import distance, gather, grid_for
 
@@ -31,6 +31,31 @@ def sense_neighbors(q, v, R, rel_pos, rel_vel, mask):
     Returns the number of agents within ``R`` of each agent, (N,), which may exceed ``K``.
     """
     return sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid_for(q, R))
+
+
+@njit(cache=True, parallel=True)
+def sense_swarms(q, v, R, rel_pos, rel_vel, mask, in_range):
+    """:func:`sense_neighbors` of B swarms at once: ``q``, ``v`` (B, N, n), ``rel_pos``, ``rel_vel``
+    (B, N, K, n), ``mask`` (B, N, K) and the counts ``in_range`` (B, N) filled in place."""
+    for b in prange(q.shape[0]):
+        in_range[b] = sense_neighbors(q[b], v[b], R, rel_pos[b], rel_vel[b], mask[b])
+
+
+def perturb_readings(rng, rel_pos, rel_vel, mask, R, noise, dropout) -> None:
+    """A sensor's imperfections, in place, drawn from ``rng`` in this order: each filled slot is
+    dropped with probability ``dropout`` (mask 0), then Gaussian noise of standard deviation
+    ``noise`` is added to the positions (clipped to ``[-R, R]``: a sensor reports within its
+    range) and to the velocities; empty and dropped slots are zeroed (the sensing left the empty
+    ones zero)."""
+    if dropout > 0:
+        mask *= rng.random(mask.shape) >= dropout
+    if noise > 0:
+        rel_pos += rng.normal(0.0, noise, rel_pos.shape)
+        np.clip(rel_pos, -R, R, out=rel_pos)
+        rel_vel += rng.normal(0.0, noise, rel_vel.shape)
+    if dropout > 0 or noise > 0:
+        rel_pos *= mask[..., None]
+        rel_vel *= mask[..., None]
 
 
 @njit(cache=True)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import lagav_env
-from lagav_env.env import ENV_OPTIONS, REWARD_WEIGHTS
+from lagav_env.episode import ENV_OPTIONS, REWARD_WEIGHTS
 from lagav_env.scenarios import PRESETS
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import lagav_env
-from lagav_env.env import REWARD_WEIGHTS
+from lagav_env.episode import REWARD_WEIGHTS
 
 
 def pair_distance(env, i=0, j=1) -> float:
