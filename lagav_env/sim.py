@@ -44,7 +44,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from lagav_env._jit import njit_leaf
 from lagav_env.control.cbf import INFEASIBLE, cbf_forces_sensed, qp_scratch
@@ -549,16 +549,17 @@ def _note_distances(nearest, close, t, diag, window):
         window[i, MAX_CLOSE] = max(window[i, MAX_CLOSE], close[i])
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def advance_batch(
     q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window,
     sensor, qh, vh, clock,
 ):  # fmt: skip
-    """:func:`advance` over a batch: every array gains a leading axis B (``ag``, ``cfg``, ``sensor``
-    shared)."""
-    for b in range(q.shape[0]):
+    """:func:`advance` over a batch of B swarms of the same agents, one thread per swarm at a time:
+    every array gains a leading axis B, ``t0`` too (B,); ``ag``, ``cfg``, ``sensor`` are shared.
+    The swarms are independent, so the result is :func:`advance` of each, bit for bit."""
+    for b in prange(q.shape[0]):
         advance(
-            q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0, dt, n_steps, ag, cfg,
+            q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0[b], dt, n_steps, ag, cfg,
             store_cap[b], diag[b], counts[b], window[b], sensor, qh[b], vh[b], clock[b],
         )  # fmt: skip
 

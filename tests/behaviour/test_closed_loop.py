@@ -136,7 +136,7 @@ def test_batch_kernel_matches_single_swarm():
     vh = np.stack([s.vh for s in states])
     clock = np.zeros((B, 1), dtype=np.int64)
     advance_batch(
-        q, v, qo, banks, goal, zeros, zeros, 0.0, 0.01, 500, ag, cfg, caps, diag, counts, window,
+        q, v, qo, banks, goal, zeros, zeros, np.zeros(B), 0.01, 500, ag, cfg, caps, diag, counts, window,
         PERFECT, qh, vh, clock,
     )  # fmt: skip
     for b, st in enumerate(states):

@@ -1,0 +1,272 @@
+"""The batched core: B swarms of one scenario, stepped by one compiled call, arrays in and out.
+
+``SwarmBatch(scenario, num_envs=B, **options)`` takes the options and scenario overrides of
+:func:`lagav_env.parallel_env` and runs B independent episodes of that environment side by side:
+
+* ``reset(seed)`` -> ``(obs, infos)``, ``obs`` (B, N, D) float32;
+* ``step(actions)`` with ``actions`` (B, N, n) -> ``(obs, rewards, terminations, truncations,
+  infos)``, each (B, N) but ``obs``; ``infos`` maps each of the PettingZoo env's info keys
+  (``cost``, ``min_distance``, ``arrived``, ``saturated``, ``control_ratio``,
+  ``neighbors_in_range``) to a (B, N) array.
+
+Swarm b is, step for step and bit for bit, the PettingZoo env reset with seed ``seed + b`` and
+given the actions ``actions[b]``: both call the same kernel (:func:`lagav_env.sim.advance`, here
+through :func:`~lagav_env.sim.advance_batch`, which spreads the swarms over numba's threads), the
+same sensing and the same observation, action and reward functions (:mod:`lagav_env.episode`).
+
+Automatic reset, as Gymnasium's ``SAME_STEP`` mode: when swarm b's episode ends (all agents
+arrived, a collision under ``terminate_on_collision``, or ``max_cycles`` steps), ``step`` returns
+that step's rewards, flags and infos, puts the last observation in ``infos["final_obs"][b]``
+(``infos["_final_obs"][b]`` is True; the other rows of that buffer are stale, and the next step
+reuses it) and ``obs[b]`` is the first observation of swarm b's next
+episode, drawn from its own generator. Each swarm's generator is seeded once, by ``reset(seed)``
+(``seed + b``, or ``seed[b]`` for a sequence), and continues across its episodes and across
+resets given no seed for it.
+
+This core runs the environment without a shield (:data:`lagav_env.state.MODE_FORCE`); the shields
+(:func:`lagav_env.shield`) run on the PettingZoo env.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+
+from lagav_env import checks
+from lagav_env.control.faults import PERFECT
+from lagav_env.control.law import avoidance_sum
+from lagav_env.episode import cap_actions, episode_spec, observations, rewards
+from lagav_env.scenario import Scenario
+from lagav_env.sensing import ObservationLayout, base_layout, sense_swarms
+from lagav_env.sim import advance_batch
+from lagav_env.state import MAX_CLOSE, MAX_RATIO, MODE_FORCE, NEAREST, Diagnostics, kernel_config
+
+Seed = int | Sequence[int | None] | None
+#: The per-agent info keys, each a (B, N) array in ``infos``.
+INFO_KEYS = ("cost", "min_distance", "arrived", "saturated", "control_ratio", "neighbors_in_range")
+
+
+class SwarmBatch:
+    """B independent swarms of one scenario, stepped together (see the module docstring)."""
+
+    def __init__(self, scenario: str | Scenario = "circle", num_envs: int = 1, **options: Any):
+        self._episode = spec = episode_spec(scenario, options)
+        self.num_envs = B = checks.integer("num_envs", num_envs, 1)
+        self.dt, self.substeps, self.max_cycles = spec.dt, spec.substeps, spec.max_cycles
+        self._rngs = [seeding.np_random(None)[0] for _ in range(B)]
+        self._scenarios = [spec.build_scenario(self._rngs[0])] * B
+        params = self.params = self._scenarios[0].params
+        self._cfg = kernel_config(params, spec.method, MODE_FORCE)
+        self.N, self.n, self.K = N, n, K = params.N, params.n, params.neighbor_slots
+        self.mu = params.column("mu")
+        self.force_scale = self.mu if spec.action_mode == "unit" else np.ones(N)
+        self.layout: ObservationLayout = base_layout(n, K)
+        bounds = {"neighbors_pos": (-params.R, params.R), "neighbors_mask": (0.0, 1.0)}
+        self.single_observation_space = spaces.Box(*self.layout.bounds(bounds), dtype=np.float32)
+        if spec.action_mode == "unit":
+            agent_spaces = [spaces.Box(-1.0, 1.0, (n,), np.float32)] * N
+        else:
+            agent_spaces = [spaces.Box(-float(m), float(m), (n,), np.float32) for m in self.mu]
+        self.possible_agents = [f"agent_{i}" for i in range(N)]
+        self._agent_spaces = dict(zip(self.possible_agents, agent_spaces, strict=True))
+        #: The action space every agent shares; None when they differ (newton actions, unequal mu).
+        self.single_action_space = (
+            agent_spaces[0] if all(a == agent_spaces[0] for a in agent_spaces) else None
+        )
+        #: No shield runs on this core (the PettingZoo env's ``shield_mode`` is None alike), and it
+        #: does not render (render the PettingZoo env of a swarm's seed instead).
+        self.shield_mode = self.render_mode = None
+        self.q, self.v, self.qo = (np.zeros((B, N, n)) for _ in range(3))
+        self.store, self.store_cap = np.zeros((B, N)), np.zeros((B, N))
+        self.qh, self.vh = np.zeros((B, 1, N, n)), np.zeros((B, 1, N, n))
+        self.clock = np.zeros((B, 1), dtype=np.int64)
+        self.t = np.zeros(B)
+        self.num_steps = np.zeros(B, dtype=np.int64)
+        blank = Diagnostics(N)
+        self._diag0, self._window0 = blank.diag, blank.window
+        self.diag = np.repeat(blank.diag[None], B, axis=0)
+        self.counts = np.zeros((B, N, 2), dtype=np.int64)
+        self.window = np.repeat(blank.window[None], B, axis=0)
+        self.goals = np.zeros((B, N, n))
+        self._goal_dist = np.zeros((B, N))
+        self._reached = np.zeros((B, N), dtype=bool)
+        self._in_range = np.zeros((B, N), dtype=np.int64)
+        self._zeros = np.zeros((B, N, n))
+        self._final_obs = np.zeros((B, N, self.layout.size), dtype=np.float32)
+        self._moving = np.zeros(B, dtype=bool)
+        self._started = False
+
+    # -- episodes -----------------------------------------------------------------------------------
+
+    def reset(
+        self, seed: int | Sequence[int | None] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Start every swarm's episode and return ``(obs (B, N, D), infos)``: the infos of the initial
+        states (``cost`` and ``min_distance`` of the initial state alone, no force yet). ``seed``
+        seeds swarm b's generator with ``seed + b`` (an int) or ``seed[b]`` (a sequence of B ints or
+        None); where no seed is given the swarm's generator continues (from fresh entropy at first)."""
+        for b, s in enumerate(self._seeds(seed)):
+            if s is not None:
+                self._rngs[b] = seeding.np_random(s)[0]
+        for b in range(self.num_envs):
+            self._start(b)
+        self._started = True
+        obs = self._observe()
+        nearest, close = np.empty((self.num_envs, self.N)), np.empty((self.num_envs, self.N), dtype=np.int64)
+        R, h, r = self.params.R, self.params.h, self.params.r
+        for b in range(self.num_envs):
+            avoidance_sum(self.q[b], R, h, r, np.empty((self.N, self.n)), nearest[b], close[b])
+        zero = np.zeros((self.num_envs, self.N))
+        return obs, self._infos(close, nearest, zero, self._reached)
+
+    def step(self, actions: Any):
+        """One environment step of every swarm (see the module docstring)."""
+        if not self._started:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        u = self._check_actions(actions) * self.force_scale[:, None]
+        window = self.window
+        window[:] = self._window0
+        dt = self.dt / self.substeps
+        advance_batch(
+            self.q, self.v, self.qo, self.store, self._zeros, self._zeros, u, self.t, dt, self.substeps,
+            self.params.kernel, self._cfg, self.store_cap, self.diag, self.counts, window, PERFECT,
+            self.qh, self.vh, self.clock,
+        )  # fmt: skip
+        if not (np.isfinite(self.q).all() and np.isfinite(self.v).all()):
+            b = int(np.argwhere(~(np.isfinite(self.q) & np.isfinite(self.v)))[0, 0])
+            raise FloatingPointError(f"swarm {b}'s state stopped being finite at t = {self.t[b]} s")
+        self.t += self.substeps * dt
+        self.num_steps += 1
+        self._update_goals()
+        requested = window[..., MAX_RATIO].copy()
+        cost = window[..., MAX_CLOSE].astype(np.int64)
+        dist = np.linalg.norm(self.goals - self.q, axis=-1)
+        arrived = dist <= self._episode.arrival_tolerance
+        newly = arrived & ~self._reached
+        self._reached |= arrived
+        reward = rewards(
+            self._episode.reward_weights, self.dt, self._goal_dist, dist, newly, arrived, cost, requested
+        )
+        self._goal_dist = dist
+        done = arrived.all(axis=1)
+        if self._episode.terminate_on_collision:
+            done |= (cost > 0).any(axis=1)
+        truncate = (self.num_steps >= self.max_cycles) & ~done
+        obs = self._observe()
+        infos = self._infos(cost, window[..., NEAREST].copy(), requested, arrived)
+        terminations = np.repeat(done[:, None], self.N, axis=1)
+        truncations = np.repeat(truncate[:, None], self.N, axis=1)
+        ended = done | truncate
+        self._final_obs[ended] = obs[ended]
+        infos["final_obs"], infos["_final_obs"] = self._final_obs, ended
+        restart = np.flatnonzero(ended)
+        for b in restart:
+            self._start(b)
+        if restart.size:
+            obs[restart] = self._observe(restart)
+        return obs, reward, terminations, truncations, infos
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        """Agent ``agent``'s observation space (all share :attr:`single_observation_space`)."""
+        self.action_space(agent)
+        return self.single_observation_space
+
+    def action_space(self, agent: str) -> spaces.Box:
+        """Agent ``agent``'s action space (``[-1, 1]^n``, or ``[-mu_i, mu_i]^n`` for newton actions)."""
+        try:
+            return self._agent_spaces[agent]
+        except (KeyError, TypeError):  # TypeError: an unhashable name
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}") from None
+
+    def scenario(self, b: int) -> Scenario:
+        """Swarm b's current scenario."""
+        return self._scenarios[checks.integer("b", b, 0, self.num_envs - 1)]
+
+    # -- internals ----------------------------------------------------------------------------------
+
+    def _seeds(self, seed: Seed) -> list[int | None]:
+        B = self.num_envs
+        if seed is None:
+            return [None] * B
+        if isinstance(seed, Sequence) and not isinstance(seed, str):
+            if len(seed) != B:
+                raise ValueError(
+                    f"seed must be an int, None or a sequence of {B} seeds (one per swarm), got {seed!r}"
+                )
+            return [None if s is None else checks.integer(f"seed[{b}]", s, 0) for b, s in enumerate(seed)]
+        return [checks.integer("seed", seed, 0) + b for b in range(B)]
+
+    def _start(self, b: int) -> None:
+        """A new episode for swarm b, its scenario drawn from its own generator."""
+        scenario = self._episode.build_scenario(self._rngs[b])
+        if scenario.params != self.params:
+            raise ValueError(
+                f"swarm {b}'s scenario has other parameters than swarm 0's: a batch shares one set of agents"
+            )
+        self._scenarios[b] = scenario
+        state = scenario.initial_state()
+        self.q[b], self.v[b], self.qo[b] = state.q, state.v, state.qo
+        self.store[b], self.store_cap[b] = state.store, state.store_cap
+        self.qh[b], self.vh[b], self.clock[b] = state.qh, state.vh, state.clock
+        self.t[b], self.num_steps[b] = 0.0, 0
+        self.diag[b], self.counts[b], self.window[b] = self._diag0, 0, self._window0
+        self.goals[b] = scenario.goal(0.0)
+        self._moving[b] = scenario.moving_goals
+        self._goal_dist[b] = np.linalg.norm(self.goals[b] - self.q[b], axis=-1)
+        self._reached[b] = self._goal_dist[b] <= self._episode.arrival_tolerance
+
+    def _update_goals(self) -> None:
+        for b in np.flatnonzero(self._moving):
+            self.goals[b] = self._scenarios[b].goal(float(self.t[b]))
+
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        """``actions`` as a float (B, N, n) array, every entry checked (as the PettingZoo env's)."""
+        shape = (self.num_envs, self.N, self.n)
+        try:
+            a = np.asarray(actions)
+        except (ValueError, TypeError):  # ragged nesting
+            raise ValueError(f"actions must be a numeric array of shape {shape}, got {actions!r}") from None
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"actions must be numeric, got dtype {a.dtype}")
+        if a.shape != shape:
+            raise ValueError(f"actions must have shape {shape} (swarms, agents, dimensions), got {a.shape}")
+        a = a.astype(np.float64)
+        bad = ~np.isfinite(a)
+        if bad.any():
+            b, i, _ = np.argwhere(bad)[0]
+            raise ValueError(f"action of agent {i} in swarm {b} must be finite, got {a[b, i]!r}")
+        return cap_actions(a)
+
+    def _observe(self, swarms: np.ndarray | None = None) -> np.ndarray:
+        """Observations (len(swarms), N, D) of the swarms indexed by ``swarms`` (default all); each
+        swarm's sensor imperfections are drawn from its own generator."""
+        idx = np.arange(self.num_envs) if swarms is None else swarms
+        m, N, K, n = len(idx), self.N, self.K, self.n
+        rel_pos, rel_vel, mask = np.empty((m, N, K, n)), np.empty((m, N, K, n)), np.empty((m, N, K))
+        q, v, offset = self.q[idx], self.v[idx], self.goals[idx] - self.q[idx]
+        in_range = np.empty((m, N), dtype=np.int64)
+        sense_swarms(q, v, self.params.R, rel_pos, rel_vel, mask, in_range)
+        self._in_range[idx] = in_range
+        R, noise, dropout = self.params.R, self._episode.obs_noise, self._episode.obs_dropout
+        if noise == 0 and dropout == 0:  # nothing drawn: one call for them all
+            return observations(self.layout, offset, v, rel_pos, rel_vel, mask, None, R, 0.0, 0.0)
+        out = np.empty((m, N, self.layout.size), dtype=np.float32)
+        for k, b in enumerate(idx):
+            rng = self._rngs[b]
+            parts = offset[k], v[k], rel_pos[k], rel_vel[k], mask[k]
+            out[k] = observations(self.layout, *parts, rng, R, noise, dropout)
+        return out
+
+    def _infos(self, cost, nearest, requested, arrived) -> dict[str, np.ndarray]:
+        return {
+            "cost": cost,
+            "min_distance": nearest,
+            "arrived": arrived.copy(),
+            "saturated": requested > 1.0,
+            "control_ratio": requested,
+            "neighbors_in_range": self._in_range.copy(),
+        }
