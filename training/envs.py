@@ -10,9 +10,10 @@ from pettingzoo import ParallelEnv
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 import lagav_env
+from lagav_env.batch import SwarmBatch
 
 from .config import ConfigError
-from .vec_env import ParallelVecEnv
+from .vec_env import BatchVecEnv, ParallelVecEnv
 
 
 def make_parallel_env(env_cfg: Mapping[str, Any], render_mode: str | None = None) -> ParallelEnv:
@@ -47,11 +48,32 @@ def make_central_env(env_cfg: Mapping[str, Any]) -> gymnasium.Env:
         raise ConfigError(f"env.scenario / env.overrides: {err}") from None
 
 
+def make_batch(env_cfg: Mapping[str, Any], n_envs: int) -> SwarmBatch:
+    """The batched core of ``n_envs`` unshielded swarms of ``[env]``; bad overrides: :class:`ConfigError`."""
+    try:
+        return SwarmBatch(env_cfg["scenario"], n_envs, **env_cfg["overrides"])
+    except ValueError as err:
+        raise ConfigError(f"env.scenario / env.overrides: {err}") from None
+
+
 def make_vec_env(env_cfg: Mapping[str, Any], n_envs: int) -> VecEnv:
-    """``n_envs`` copies as one SB3 VecEnv: one slot per agent (parallel view) or per copy (centralized)."""
+    """``n_envs`` swarms as one SB3 VecEnv: one slot per agent (parallel view) or per swarm (centralized).
+
+    The parallel view runs on the batched core (:class:`BatchVecEnv`) without a shield, and on
+    copies of the shielded PettingZoo env (:class:`ParallelVecEnv`) with one: the shields run on the
+    PettingZoo env only. Both give the same slots, seeds and episodes."""
+    if env_cfg["view"] == "parallel" and env_cfg["shield"] == "none":
+        return BatchVecEnv(make_batch(env_cfg, n_envs))
     if env_cfg["view"] == "parallel":
         return ParallelVecEnv([lambda: make_parallel_env(env_cfg)] * n_envs)
     return DummyVecEnv([lambda: make_central_env(env_cfg)] * n_envs)
+
+
+def described_env(vec_env: VecEnv) -> Any:
+    """What :func:`describe` reads of a VecEnv made by :func:`make_vec_env`: its batch or its first copy."""
+    if isinstance(vec_env, BatchVecEnv):
+        return vec_env.core
+    return parallel_of(vec_env.envs[0])
 
 
 def slots_per_env(vec_env: VecEnv) -> int:
@@ -66,7 +88,7 @@ def parallel_of(env: Any) -> ParallelEnv:
     return env
 
 
-def describe(env: ParallelEnv, view: str) -> dict[str, Any]:
+def describe(env: ParallelEnv | SwarmBatch, view: str) -> dict[str, Any]:
     """What a trained policy depends on: view, shield mode, named layout, spaces, agents (JSON-able)."""
     agents = list(env.possible_agents)
     layout = env.layout

@@ -78,7 +78,7 @@ from .callbacks import (
     save_checkpoint,
 )
 from .config import RESUMABLE, ConfigError, apply_set, check_rollout, differences, load, resolve
-from .envs import describe, make_parallel_env, make_vec_env, parallel_of, slots_per_env
+from .envs import describe, described_env, make_parallel_env, make_vec_env, slots_per_env
 from .policy import MODEL_FILE, NORMALIZER_FILE, TrainedPolicy
 
 CONFIG_FILE = "config.json"
@@ -189,7 +189,7 @@ def train(
     slots = slots_per_env(base)
     check_rollout(cfg, slots)
     spec = {
-        **describe(parallel_of(base.envs[0]), cfg["env"]["view"]),
+        **describe(described_env(base), cfg["env"]["view"]),
         "normalize_obs": run["normalize_obs"],
         "config": cfg,
     }

@@ -1,4 +1,6 @@
-"""PettingZoo ``ParallelEnv`` -> Stable-Baselines3 ``VecEnv``: every agent of every copy is one slot.
+"""Stable-Baselines3 ``VecEnv`` s with one slot per agent (parameter sharing): :class:`BatchVecEnv` over
+the batched core (:class:`lagav_env.batch.SwarmBatch`, the default for unshielded training), and
+:class:`ParallelVecEnv` over copies of a PettingZoo ``ParallelEnv`` (the shields).
 
 Why our own adapter and not SuperSuit's ``pettingzoo_env_to_vec_env_v1`` +
 ``concat_vec_envs_v1(..., base_class="stable_baselines3")``: with the versions this project
@@ -11,7 +13,7 @@ pins (SuperSuit 3.11, SB3 2.9, Gymnasium 1.4, PettingZoo 1.28), that stack
   and does not bootstrap the value there (Farama-Foundation/PettingZoo#1126). Every episode of
   this environment that does not end in arrival ends by truncation at ``max_cycles``.
 
-The adapter below does both (the seeds of SB3's ``VecEnv.seed`` reach ``reset(seed=...)``;
+The adapters below do both (the seeds of SB3's ``VecEnv.seed`` reach ``reset(seed=...)``;
 ``terminal_observation`` and ``TimeLimit.truncated`` per slot, as SB3's ``DummyVecEnv`` does) in
 one small class. It relies on what the environment guarantees: a fixed agent set, one shared
 observation and action space, and episodes that end for all agents at once (then the copy is
@@ -27,6 +29,8 @@ import numpy as np
 from pettingzoo import ParallelEnv
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
+
+from lagav_env.batch import INFO_KEYS, SwarmBatch
 
 
 class ParallelVecEnv(VecEnv):
@@ -122,3 +126,67 @@ class ParallelVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
+
+
+class BatchVecEnv(VecEnv):
+    """A :class:`~lagav_env.batch.SwarmBatch`'s swarms; slot ``k`` is agent ``k % N`` of swarm ``k // N``.
+
+    Observations, rewards and dones are views of the core's (B, N) arrays, reshaped; no env copies.
+    Swarm b is reset with the seed of its first slot (SB3's ``seed(s)`` gives slot ``k`` the seed
+    ``s + k``, so swarm b gets ``s + b N``: the seeds :class:`ParallelVecEnv` gives its copies);
+    later resets continue its own generator. Each slot's info holds its agent's values of the core's
+    info arrays, and at an episode's end ``terminal_observation`` and ``TimeLimit.truncated``.
+    """
+
+    def __init__(self, core: SwarmBatch):
+        if core.single_action_space is None:
+            raise ValueError(
+                "parameter sharing needs one action space for all agents (newton actions need one mu)"
+            )
+        self.core = core
+        self.slots_per_env = core.N
+        super().__init__(core.num_envs * core.N, core.single_observation_space, core.single_action_space)
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> VecEnvObs:
+        obs, infos = self.core.reset(seed=self._seeds[:: self.slots_per_env])
+        self.reset_infos = self._slot_infos(infos)
+        self._reset_seeds()
+        self._reset_options()
+        return obs.reshape(self.num_envs, -1)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        core = self.core
+        actions = np.asarray(self._actions).reshape(core.num_envs, core.N, core.n)
+        obs, rewards, terms, truncs, infos = core.step(actions)
+        slot_infos = self._slot_infos(infos)
+        final = infos["final_obs"]
+        for b in np.flatnonzero(infos["_final_obs"]):
+            truncated = bool(truncs[b, 0])
+            for i, k in enumerate(range(b * core.N, (b + 1) * core.N)):
+                slot_infos[k]["terminal_observation"] = final[b, i].copy()
+                slot_infos[k]["TimeLimit.truncated"] = truncated
+        dones = (terms | truncs).reshape(-1)
+        return obs.reshape(self.num_envs, -1), rewards.reshape(-1).astype(np.float32), dones, slot_infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self.core, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError("the swarms of a batch share their attributes; build a new SwarmBatch instead")
+
+    def env_method(self, method_name: str, *args, indices: VecEnvIndices = None, **kwargs) -> list[Any]:
+        raise AttributeError(f"the swarms of a batch have no per-swarm method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def _slot_infos(self, infos: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+        columns = [infos[key].reshape(-1).tolist() for key in INFO_KEYS]
+        return [dict(zip(INFO_KEYS, values, strict=True)) for values in zip(*columns, strict=True)]
