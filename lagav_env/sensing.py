@@ -36,7 +36,11 @@ def sense_neighbors(q, v, R, rel_pos, rel_vel, mask):
 @njit(cache=True, parallel=True)
 def sense_swarms(q, v, R, rel_pos, rel_vel, mask, in_range):
     """:func:`sense_neighbors` of B swarms at once: ``q``, ``v`` (B, N, n), ``rel_pos``, ``rel_vel``
-    (B, N, K, n), ``mask`` (B, N, K) and the counts ``in_range`` (B, N) filled in place."""
+    (B, N, K, n), ``mask`` (B, N, K) and the counts ``in_range`` (B, N) filled in place; one swarm
+    without the threads (see :func:`lagav_env.sim.advance_batch`)."""
+    if q.shape[0] == 1:
+        in_range[0] = sense_neighbors(q[0], v[0], R, rel_pos[0], rel_vel[0], mask[0])
+        return
     for b in prange(q.shape[0]):
         in_range[b] = sense_neighbors(q[b], v[b], R, rel_pos[b], rel_vel[b], mask[b])
 

@@ -556,7 +556,15 @@ def advance_batch(
 ):  # fmt: skip
     """:func:`advance` over a batch of B swarms of the same agents, one thread per swarm at a time:
     every array gains a leading axis B, ``t0`` too (B,); ``ag``, ``cfg``, ``sensor`` are shared.
-    The swarms are independent, so the result is :func:`advance` of each, bit for bit."""
+    The swarms are independent, so the result is :func:`advance` of each, bit for bit. A batch of
+    one swarm takes :func:`advance` itself: a parallel region's start costs more than one small
+    swarm's step, and milliseconds on a busy machine, where a thread waits for its core."""
+    if q.shape[0] == 1:
+        advance(
+            q[0], v[0], qo[0], store[0], goal[0], goal_vel[0], u_ext[0], t0[0], dt, n_steps, ag, cfg,
+            store_cap[0], diag[0], counts[0], window[0], sensor, qh[0], vh[0], clock[0],
+        )  # fmt: skip
+        return
     for b in prange(q.shape[0]):
         advance(
             q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0[b], dt, n_steps, ag, cfg,
