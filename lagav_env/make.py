@@ -1,4 +1,5 @@
-"""The environment factories: :func:`parallel_env` and :func:`env`, shielded or not.
+"""The environment factories: :func:`parallel_env` and :func:`env`, shielded or not, and
+:func:`batched_env`, the array core of many swarms.
 
 They sit above both the environment (:mod:`lagav_env.env`) and its shields (:mod:`lagav_env.shield`),
 so the environment never imports the shields that wrap it; the registry ids point here.
@@ -12,6 +13,7 @@ from typing import Any
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
+from lagav_env.batch import SwarmBatch
 from lagav_env.env import LagavParallelEnv
 from lagav_env.scenario import Scenario
 from lagav_env.shield import shield as wrap
@@ -39,6 +41,12 @@ def parallel_env(
     if shield_options is not None and not isinstance(shield_options, Mapping):
         raise ValueError(f"shield_options must be a mapping of shield options, got {shield_options!r}")
     return wrap(env_, shield, strict, **(shield_options or {}))
+
+
+def batched_env(scenario: str | Scenario = "circle", num_envs: int = 1, **kwargs: Any) -> SwarmBatch:
+    """``num_envs`` swarms of :func:`parallel_env`'s environment stepped together, arrays in and out
+    (:class:`lagav_env.batch.SwarmBatch`; the keywords of :func:`parallel_env` but the shield's)."""
+    return SwarmBatch(scenario, num_envs, **kwargs)
 
 
 def env(scenario: str | Scenario = "circle", **kwargs: Any):
