@@ -21,7 +21,7 @@ environment pays for its own resets at its own episode length. Construction, the
 repeat and a warm-up (numba compiles or loads its cache on the first call) are not timed.
 
 * ``lagav circle``: ``lagav_env.parallel_env("circle", N=N)`` at its defaults, one environment
-  step = 0.1 s = 10 kernel steps of 0.01 s, episodes of the preset's ``max_cycles`` (600).
+  step = 0.1 s = 10 kernel steps of 0.01 s, episodes of the preset's ``max_cycles`` (2,000).
   For N = 50 and 200 the preset grows the circle's radius by itself.
 * ``mpe2 simple_spread``: ``simple_spread_v3.parallel_env(N=N, max_cycles=25,
   continuous_actions=True)``, the other arguments (``local_ratio`` ...) at their defaults; one

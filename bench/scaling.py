@@ -1,12 +1,15 @@
-"""Steps per second against swarm size: the cell list against the all-pairs loops.
+"""Steps per second against swarm size, in three shells: the raw kernel, the array core and the
+PettingZoo API; the cell list against the all-pairs loops.
 
     python bench/scaling.py                         # N = 12, 100, 1000, 5000
     python bench/scaling.py --sizes 100 1000 --repeats 5
 
 One swarm of the ``random`` preset at its density (box side ``max(30, 1.6 R sqrt(N))``), the
-default 0.1 s environment step in its kernel substeps, random actions. Two loops: the raw kernel
-step (``run_steps`` in ``MODE_FORCE`` plus ``sense_neighbors`` for the observations) and the
-PettingZoo ``parallel_env`` step (no shield). Each figure is the median over ``--repeats`` timed
+default 0.1 s environment step in its kernel substeps, random actions. Three loops: the raw kernel
+step (``run_steps`` in ``MODE_FORCE`` plus ``sense_neighbors``: the floor, no observation assembled,
+no reward), the array core (:func:`lagav_env.batched_env` with one swarm: checked actions in,
+observations, rewards and info arrays out) and the PettingZoo ``parallel_env`` step (no shield:
+the same episode with per-agent dicts). Each figure is the median over ``--repeats`` timed
 blocks (each at least ``--block`` seconds, after a warm-up step). The all-pairs figures come from a
 subprocess in which :data:`lagav_env.neighbors.CELL_LIST_MIN_N` is raised above every N before
 numba compiles (with its own ``NUMBA_CACHE_DIR``, so no cached kernel of the other path is reused).
@@ -61,7 +64,7 @@ def _timed(step, repeats: int, block: float) -> float:
 
 
 def measure(sizes: list[int], repeats: int, block: float) -> dict[int, dict[str, float]]:
-    """Seconds per environment step, ``{N: {"kernel": s, "env": s}}``."""
+    """Seconds per environment step, ``{N: {"kernel": s, "batch": s, "env": s}}``."""
     import lagav_env.scenarios as scenarios
 
     scenarios._sample_separated = _lattice_sampler  # see the module docstring
@@ -73,8 +76,8 @@ def measure(sizes: list[int], repeats: int, block: float) -> dict[int, dict[str,
 
 
 def _measure_size(N: int, repeats: int, block: float) -> dict[str, float]:
-    """Seconds per environment step of the raw kernel (with observations) and of ``parallel_env``."""
-    from lagav_env import parallel_env
+    """Seconds per environment step of the raw kernel (with sensing), the array core and ``parallel_env``."""
+    from lagav_env import batched_env, parallel_env
     from lagav_env.sensing import sense_neighbors
     from lagav_env.sim import run_steps
     from lagav_env.state import MODE_FORCE, Diagnostics, kernel_config
@@ -94,12 +97,19 @@ def _measure_size(N: int, repeats: int, block: float) -> dict[str, float]:
         run_steps(params, state, env.dt / substeps, substeps, diag, cfg, u_ext=u)
         sense_neighbors(state.q, state.v, params.R, rel_pos, rel_vel, mask)
 
+    core = batched_env("random", 1, N=N)
+    core.reset(seed=0)
+
+    def batch_step():
+        core.step(rng.uniform(-1, 1, (1, N, n)))
+
     def env_step():
         if not env.agents:
             env.reset(seed=int(rng.integers(1 << 31)))
         env.step({a: rng.uniform(-1, 1, n) for a in env.agents})
 
-    return {"kernel": _timed(kernel_step, repeats, block), "env": _timed(env_step, repeats, block)}
+    loops = {"kernel": kernel_step, "batch": batch_step, "env": env_step}
+    return {name: _timed(step, repeats, block) for name, step in loops.items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,15 +146,13 @@ def main(argv: list[str] | None = None) -> int:
             check=True,
         )
     pairs = {int(k): v for k, v in json.loads(done.stdout.strip().splitlines()[-1]).items()}
-    print("| N | kernel+obs env-steps/s | agent-steps/s | all-pairs env-steps/s | ratio "
-          "| parallel_env steps/s | agent-steps/s | all-pairs steps/s | ratio |")  # fmt: skip
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| N | loop | env-steps/s | agent-steps/s | all-pairs env-steps/s | cell list / all pairs |")
+    print("|---:|---|---:|---:|---:|---:|")
+    names = {"kernel": "kernel + sensing (floor)", "batch": "array core, B = 1", "env": "parallel_env"}
     for N in args.sizes:
-        row = [f"{N}"]
-        for loop in ("kernel", "env"):
+        for loop, name in names.items():
             c, p = cells[N][loop], pairs[N][loop]
-            row += [f"{1 / c:.1f}", f"{N / c:.3g}", f"{1 / p:.2f}", f"{p / c:.1f}"]
-        print("| " + " | ".join(row) + " |")
+            print(f"| {N} | {name} | {1 / c:.1f} | {N / c:.3g} | {1 / p:.2f} | {p / c:.1f} |")
     return 0
 
 
