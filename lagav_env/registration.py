@@ -2,7 +2,10 @@
 
 ``pettingzoo.make("parallel", "lagav/Circle-v0")``, ``pettingzoo.make("aec", "lagav/Circle-v0")``
 and ``gymnasium.make("lagav/Circle-v0")`` work right after ``import lagav_env``; every keyword of
-:func:`lagav_env.parallel_env` passes through, ``shield="tank"`` included. PettingZoo has a
+:func:`lagav_env.parallel_env` passes through, ``shield="tank"`` included.
+``gymnasium.make_vec("lagav/Circle-v0", num_envs=B)`` builds the batched
+:class:`lagav_env.vector.CentralizedVectorEnv` (no shield; ``vectorization_mode="sync"`` vectorizes
+copies of the single env instead, shields included). PettingZoo has a
 registry from 1.27 on; under older releases only the Gymnasium ids are registered (build the
 PettingZoo envs with :func:`lagav_env.parallel_env`).
 """
@@ -43,8 +46,10 @@ def register_all() -> list[str]:
             # a user may override; a TimeLimit fixed at the preset's value would cut it short
             # no passive checker: Gymnasium marks the first reset checked before calling it, so a
             # rejected first reset (a bad seed) would break every later step; tests run check_env
+            # make_vec builds the batched core's vector env (one kernel call for all swarms)
             gymnasium.register(
-                id_, entry_point="lagav_env.wrappers:CentralizedEnv", kwargs=kwargs, disable_env_checker=True
-            )
+                id_, entry_point="lagav_env.wrappers:CentralizedEnv", kwargs=kwargs, disable_env_checker=True,
+                vector_entry_point="lagav_env.vector:CentralizedVectorEnv",
+            )  # fmt: skip
         ids.append(id_)
     return ids
