@@ -1,4 +1,4 @@
-"""The decorator of the kernel's per-agent and per-pair helpers.
+"""The decorator of the kernel's per-agent and per-pair helpers, and when a batch takes threads.
 
 ``@njit_leaf`` is ``numba.njit(cache=True, _nrt=False)``: for small compiled helpers that the
 kernel's loops call once per agent or pair, and that neither allocate nor return arrays. Numba
@@ -16,3 +16,10 @@ from __future__ import annotations
 from numba import njit
 
 njit_leaf = njit(cache=True, _nrt=False)
+
+#: Batches of fewer swarms than this are stepped by one thread (:func:`lagav_env.sim.advance_batch`,
+#: :func:`lagav_env.sensing.sense_swarms`): starting a parallel region costs tens of microseconds on
+#: an idle machine and up to a scheduler slice, milliseconds, on a busy one (a trainer's own threads
+#: included), against some 50 us per swarm of 12 agents. Measured on the shared 2-core machine: 2
+#: swarms ran 8x slower with numba's two threads than the PettingZoo copies, 64 swarms 3.6x faster.
+PARALLEL_MIN_SWARMS = 64

@@ -18,6 +18,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit, prange
 
+from lagav_env._jit import PARALLEL_MIN_SWARMS
 from lagav_env.neighbors import distance, gather, grid_for
 
 
@@ -36,10 +37,11 @@ def sense_neighbors(q, v, R, rel_pos, rel_vel, mask):
 @njit(cache=True, parallel=True)
 def sense_swarms(q, v, R, rel_pos, rel_vel, mask, in_range):
     """:func:`sense_neighbors` of B swarms at once: ``q``, ``v`` (B, N, n), ``rel_pos``, ``rel_vel``
-    (B, N, K, n), ``mask`` (B, N, K) and the counts ``in_range`` (B, N) filled in place; one swarm
-    without the threads (see :func:`lagav_env.sim.advance_batch`)."""
-    if q.shape[0] == 1:
-        in_range[0] = sense_neighbors(q[0], v[0], R, rel_pos[0], rel_vel[0], mask[0])
+    (B, N, K, n), ``mask`` (B, N, K) and the counts ``in_range`` (B, N) filled in place; threads
+    from :data:`~lagav_env._jit.PARALLEL_MIN_SWARMS` swarms on."""
+    if q.shape[0] < PARALLEL_MIN_SWARMS:
+        for b in range(q.shape[0]):
+            in_range[b] = sense_neighbors(q[b], v[b], R, rel_pos[b], rel_vel[b], mask[b])
         return
     for b in prange(q.shape[0]):
         in_range[b] = sense_neighbors(q[b], v[b], R, rel_pos[b], rel_vel[b], mask[b])

@@ -46,7 +46,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from lagav_env._jit import njit_leaf
+from lagav_env._jit import PARALLEL_MIN_SWARMS, njit_leaf
 from lagav_env.control.cbf import INFEASIBLE, cbf_forces_sensed, qp_scratch
 from lagav_env.control.faults import PERFECT, Sensor, is_perfect, perceived_avoidance, record
 from lagav_env.control.law import avoidance_sum, control_law
@@ -554,16 +554,16 @@ def advance_batch(
     q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window,
     sensor, qh, vh, clock,
 ):  # fmt: skip
-    """:func:`advance` over a batch of B swarms of the same agents, one thread per swarm at a time:
-    every array gains a leading axis B, ``t0`` too (B,); ``ag``, ``cfg``, ``sensor`` are shared.
-    The swarms are independent, so the result is :func:`advance` of each, bit for bit. A batch of
-    one swarm takes :func:`advance` itself: a parallel region's start costs more than one small
-    swarm's step, and milliseconds on a busy machine, where a thread waits for its core."""
-    if q.shape[0] == 1:
-        advance(
-            q[0], v[0], qo[0], store[0], goal[0], goal_vel[0], u_ext[0], t0[0], dt, n_steps, ag, cfg,
-            store_cap[0], diag[0], counts[0], window[0], sensor, qh[0], vh[0], clock[0],
-        )  # fmt: skip
+    """:func:`advance` over a batch of B swarms of the same agents: every array gains a leading axis
+    B, ``t0`` too (B,); ``ag``, ``cfg``, ``sensor`` are shared. The swarms are independent, so the
+    result is :func:`advance` of each, bit for bit. From :data:`PARALLEL_MIN_SWARMS` swarms on they
+    are spread over numba's threads; fewer take one thread (see that constant)."""
+    if q.shape[0] < PARALLEL_MIN_SWARMS:
+        for b in range(q.shape[0]):
+            advance(
+                q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0[b], dt, n_steps, ag, cfg,
+                store_cap[b], diag[b], counts[b], window[b], sensor, qh[b], vh[b], clock[b],
+            )  # fmt: skip
         return
     for b in prange(q.shape[0]):
         advance(

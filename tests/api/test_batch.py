@@ -132,3 +132,24 @@ def test_huge_actions_keep_their_direction():
     huge[0, :, 0] = 1e300
     _, _, _, _, infos = core.step(huge)
     assert np.isfinite(core.v).all() and infos["saturated"].all()
+
+
+def test_the_threaded_batch_gives_each_swarm_its_own_run():
+    from lagav_env._jit import PARALLEL_MIN_SWARMS
+
+    B = PARALLEL_MIN_SWARMS + 1  # numba's threads share these swarms out
+    many = SwarmBatch("random", num_envs=B, N=5, max_cycles=3)
+    ones = [SwarmBatch("random", num_envs=1, N=5, max_cycles=3) for _ in range(B)]
+    obs, _ = many.reset(seed=0)
+    for b, one in enumerate(ones):
+        np.testing.assert_array_equal(obs[b], one.reset(seed=b)[0][0])
+    rng = np.random.default_rng(0)
+    for _ in range(4):  # through the automatic reset at max_cycles
+        actions = rng.uniform(-1, 1, (B, 5, 2))
+        obs, rewards, _, truncs, infos = many.step(actions)
+        for b, one in enumerate(ones):
+            one_obs, one_rewards, _, one_truncs, one_infos = one.step(actions[b : b + 1])
+            np.testing.assert_array_equal(obs[b], one_obs[0])
+            np.testing.assert_array_equal(rewards[b], one_rewards[0])
+            np.testing.assert_array_equal(truncs[b], one_truncs[0])
+            np.testing.assert_array_equal(infos["min_distance"][b], one_infos["min_distance"][0])
