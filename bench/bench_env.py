@@ -44,7 +44,6 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
-import platform
 import pstats
 import shlex
 import statistics
@@ -52,11 +51,11 @@ import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _report import publish, target_line, versions
 
 import lagav_env
 from lagav_env.baselines import AnalyticPolicy
@@ -65,6 +64,8 @@ from lagav_env.baselines import AnalyticPolicy
 BASELINE_N = 12
 #: The target: lagav circle at N = 12 at least this many times MPE2's steps/s.
 TARGET_RATIO = 10.0
+#: The distributions whose versions the report gives.
+VERSIONS = ("lagav_env", "mpe2", "pettingzoo", "gymnasium", "numpy", "numba")
 
 Policy = Callable[[Mapping[str, Any]], dict[str, Any]]
 
@@ -220,29 +221,11 @@ def verdict(cases: list[Case], baseline: Case | None) -> list[str]:
     """The target line per lagav N = 12 row, with the spread of the paired per-repeat ratios."""
     if baseline is None:
         return [f"Target (lagav >= {TARGET_RATIO:g}x MPE2 at N = {BASELINE_N}): not checked, MPE2 missing."]
-    base = statistics.median(baseline.rates)
-    out = []
-    for case in cases:
-        if case.env_name.startswith("lagav") and case.N == BASELINE_N:
-            ratio = statistics.median(case.rates) / base
-            paired = [a / b for a, b in zip(case.rates, baseline.rates, strict=True)]
-            status = "met" if ratio >= TARGET_RATIO else "NOT met"
-            out.append(
-                f"Target {TARGET_RATIO:g}x, {case.label}: {ratio:.1f}x ({status}); "
-                f"per-repeat paired ratios {min(paired):.1f}x-{max(paired):.1f}x."
-            )
-    return out
-
-
-def versions() -> str:
-    names = ["lagav_env", "mpe2", "pettingzoo", "gymnasium", "numpy", "numba"]
-    found = []
-    for name in names:
-        try:
-            found.append(f"{name} {metadata.version(name)}")
-        except metadata.PackageNotFoundError:
-            found.append(f"{name} (not installed)")
-    return ", ".join(found)
+    return [
+        target_line(case.label, case.rates, baseline.rates, TARGET_RATIO, 1)
+        for case in cases
+        if case.env_name.startswith("lagav") and case.N == BASELINE_N
+    ]
 
 
 def report(cases: list[Case], args: argparse.Namespace, skipped: str | None) -> str:
@@ -264,7 +247,7 @@ def report(cases: list[Case], args: argparse.Namespace, skipped: str | None) -> 
         + "; ".join(f"{env} N={N}: {ep} steps" for env, N, ep in episodes)
         + ". The random policy's sampling (one draw per step for all agents) is inside every loop alike.",
         "",
-        f"Python {platform.python_version()} on {platform.machine()}, {platform.system()}; {versions()}.",
+        f"{versions(VERSIONS)}.",
     ]
     if skipped:
         lines += ["", f"Skipped: {skipped}"]
@@ -322,11 +305,7 @@ def main() -> None:
     text = report(cases, args, skipped)
     if args.profile:
         text += "\n" + profile(args.steps, args.seed, top=20)
-    print(text)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
-    print(f"written to {out}", file=sys.stderr)
+    publish(text, args.out)
 
 
 if __name__ == "__main__":

@@ -54,23 +54,23 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import shlex
 import statistics
 import sys
 import time
 from dataclasses import dataclass, field
-from importlib import metadata
-from pathlib import Path
 from typing import Any
 
 import numba
 import numpy as np
+from _report import publish, target_line, versions
 
 from lagav_env.batch import SwarmBatch
 
 #: The target: lagav at least this many times VMAS navigation's agent-steps/s without lidar.
 TARGET_RATIO = 2.0
+#: The distributions whose versions the report gives.
+VERSIONS = ("lagav_env", "vmas", "torch", "numpy", "numba")
 BASELINE = "vmas navigation, no lidar"
 
 
@@ -193,28 +193,11 @@ def table(rows: list[Row]) -> str:
 
 def verdict(rows: list[Row]) -> list[str]:
     """The target line per lagav row, with the spread of the paired per-repeat ratios."""
-    base = rows[0]
-    out = []
-    for row in rows:
-        if row.label.startswith("lagav"):
-            ratio = statistics.median(row.rates) / statistics.median(base.rates)
-            paired = [a / b for a, b in zip(row.rates, base.rates, strict=True)]
-            status = "met" if ratio >= TARGET_RATIO else "NOT met"
-            out.append(
-                f"Target {TARGET_RATIO:g}x, {row.label}: {ratio:.2f}x ({status}); "
-                f"per-repeat paired ratios {min(paired):.2f}x-{max(paired):.2f}x."
-            )
-    return out
-
-
-def versions() -> str:
-    found = []
-    for name in ["lagav_env", "vmas", "torch", "numpy", "numba"]:
-        try:
-            found.append(f"{name} {metadata.version(name)}")
-        except metadata.PackageNotFoundError:
-            found.append(f"{name} (not installed)")
-    return ", ".join(found)
+    return [
+        target_line(row.label, row.rates, rows[0].rates, TARGET_RATIO, 2)
+        for row in rows
+        if row.label.startswith("lagav")
+    ]
 
 
 def report(rows: list[Row], args: argparse.Namespace, threads: str, loads: list[str]) -> str:
@@ -237,7 +220,7 @@ def report(rows: list[Row], args: argparse.Namespace, threads: str, loads: list[
         f"{threads}. Load average (1 min) at start and end: {' / '.join(loads)}; the CPU is shared, so "
         "absolute rates are low, the ratios of one alternating run are what counts.",
         "",
-        f"Python {platform.python_version()} on {platform.machine()}, {platform.system()}; {versions()}.",
+        f"{versions(VERSIONS)}.",
     ]
     return "\n".join(lines) + "\n"
 
@@ -288,11 +271,7 @@ def main() -> None:
     measure(rows, args.repeats, args.warmup)
     loads.append(f"{os.getloadavg()[0]:.1f}")
     text = report(rows, args, threads, loads)
-    print(text)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
-    print(f"written to {out}", file=sys.stderr)
+    publish(text, args.out)
 
 
 if __name__ == "__main__":
