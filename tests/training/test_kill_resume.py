@@ -196,3 +196,17 @@ def test_resume_ignores_what_a_kill_during_a_write_leaves(tmp_path, reference):
     assert main(["--out", str(run), "--resume", "--quiet"]) == 0
     assert_same_run(run, reference, resumed_from=EVERY)
     assert json.loads((stale / "state.json").read_text())["timesteps"] == 2 * EVERY  # rewritten whole
+
+
+def test_the_batched_core_resumes_mid_episode_bit_for_bit(tmp_path):
+    """Unshielded, the run steps the batched core (BatchVecEnv): its swarms, pickled mid-episode
+    in the checkpoint, go on as if never stopped."""
+    cfg = apply_set(config(), "env.shield=none")
+    reference = tmp_path / "reference"
+    train(cfg, reference, quiet=True)
+    run = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, run, callbacks=[Stop(at=EVERY + ROLLOUT // 2)], quiet=True)
+    assert latest(run)[1] == EVERY
+    train(cfg, run, resume=True, quiet=True)
+    assert_same_run(run, reference, resumed_from=EVERY)
