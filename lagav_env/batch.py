@@ -51,7 +51,11 @@ INFO_KEYS = ("cost", "min_distance", "arrived", "saturated", "control_ratio", "n
 
 
 class SwarmBatch:
-    """B independent swarms of one scenario, stepped together (see the module docstring)."""
+    """B independent swarms of one scenario, stepped together (see the module docstring).
+
+    The state, read-only for users: ``q``, ``v``, ``qo`` (B, N, n), ``goals`` (B, N, n), ``t`` and
+    ``num_steps`` (B,) of each swarm's episode; :meth:`scenario` gives swarm b's scenario.
+    """
 
     def __init__(self, scenario: str | Scenario = "circle", num_envs: int = 1, **options: Any):
         self._episode = spec = episode_spec(scenario, options)
@@ -102,9 +106,7 @@ class SwarmBatch:
 
     # -- episodes -----------------------------------------------------------------------------------
 
-    def reset(
-        self, seed: int | Sequence[int | None] | None = None
-    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def reset(self, seed: Seed = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Start every swarm's episode and return ``(obs (B, N, D), infos)``: the infos of the initial
         states (``cost`` and ``min_distance`` of the initial state alone, no force yet). ``seed``
         seeds swarm b's generator with ``seed + b`` (an int) or ``seed[b]`` (a sequence of B ints or
