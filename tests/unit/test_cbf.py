@@ -226,6 +226,16 @@ def test_the_barrier_is_the_braking_condition():
     assert pair_barrier(dp, np.array([-stop * 0.99, 3.0]), A, Ds) > 0  # tangential speed does not count
 
 
+def test_at_the_safety_distance_no_barrier_is_left():
+    """At ``d = D_s`` exactly the pair is already at the distance it must keep: ``h = -inf`` and no
+    bound, whatever the relative velocity (``sqrt(2 A (d - D_s))`` would be 0 and the bound divide by it)."""
+    Ds = 2.0
+    dp = np.array([Ds, 0.0])
+    for dv in (np.array([1.0, 0.0]), np.array([-1.0, 0.5])):
+        assert pair_barrier(dp, dv, 10.0, Ds) == -math.inf
+        assert pair_bound(dp, dv, 10.0, Ds, 1.0) == (-math.inf, -math.inf)
+
+
 # -- the swarm filter ----------------------------------------------------------------------------
 
 
