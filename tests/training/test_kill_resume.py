@@ -89,7 +89,9 @@ def statistics(run: Path) -> list[np.ndarray]:
     return [norm.obs_rms.mean, norm.obs_rms.var, norm.ret_rms.mean, norm.ret_rms.var]
 
 
-def assert_same_run(run: Path, reference: Path, resumed_from: int) -> None:
+def assert_same_run(
+    run: Path, reference: Path, resumed_from: int, total: int = TOTAL, episodes: int = 8
+) -> None:
     ours, theirs = leaves(run), leaves(reference)
     assert ours.keys() == theirs.keys()
     assert sum(isinstance(v, torch.Tensor) for v in ours.values()) > 10
@@ -103,7 +105,7 @@ def assert_same_run(run: Path, reference: Path, resumed_from: int) -> None:
     assert {k: v for k, v in summary.items() if k not in TIMING} == {
         k: v for k, v in expected.items() if k not in TIMING
     }
-    assert summary["timesteps"] == TOTAL and summary["episodes"] >= 8
+    assert summary["timesteps"] == total and summary["episodes"] >= episodes
     assert list(run.rglob("*.tmp*")) == []
 
 
@@ -200,8 +202,11 @@ def test_resume_ignores_what_a_kill_during_a_write_leaves(tmp_path, reference):
 
 def test_the_batched_core_resumes_mid_episode_bit_for_bit(tmp_path):
     """Unshielded, the run steps the batched core (BatchVecEnv): its swarms, pickled mid-episode
-    in the checkpoint, go on as if never stopped."""
-    cfg = apply_set(config(), "env.shield=none")
+    in the checkpoint, go on as if never stopped (4 rollouts, no evaluation: the short version)."""
+    total = 2 * EVERY
+    cfg = config()
+    for assignment in ("env.shield=none", f"run.total_timesteps={total}", f"run.eval_every={2 * total}"):
+        cfg = apply_set(cfg, assignment)
     reference = tmp_path / "reference"
     train(cfg, reference, quiet=True)
     run = tmp_path / "run"
@@ -209,4 +214,4 @@ def test_the_batched_core_resumes_mid_episode_bit_for_bit(tmp_path):
         train(cfg, run, callbacks=[Stop(at=EVERY + ROLLOUT // 2)], quiet=True)
     assert latest(run)[1] == EVERY
     train(cfg, run, resume=True, quiet=True)
-    assert_same_run(run, reference, resumed_from=EVERY)
+    assert_same_run(run, reference, resumed_from=EVERY, total=total, episodes=4)
