@@ -6,11 +6,18 @@ from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from lagav_env.batch import INFO_KEYS, Seed, SwarmBatch
 from lagav_env.scenario import Scenario
+
+try:  # Gymnasium >= 1.1 lets a vector env declare when it resets; 1.0 has no such notion
+    from gymnasium.vector import AutoresetMode
+
+    _METADATA: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP}
+except ImportError:
+    _METADATA = {}
 
 
 class CentralizedVectorEnv(VectorEnv):
@@ -21,13 +28,14 @@ class CentralizedVectorEnv(VectorEnv):
     float32), the joint action (block i is agent i's), the sum of the agents' rewards, terminated
     and truncated as the swarm. ``infos``: ``"cost"`` (B,), the sum of the agents' costs, and
     ``"agents"``, a dict of (B, N) arrays of the per-agent infos, each with Gymnasium's ``_key``
-    mask. Finished swarms restart within the same step (``autoreset_mode`` ``SAME_STEP``): their
+    mask. Finished swarms restart within the same step (``autoreset_mode`` ``SAME_STEP``, declared
+    from Gymnasium 1.1 on; 1.0's own vector envs restart on the next step instead): their
     last observations are in ``infos["final_obs"]``, an object array of B entries (None for the
     others), with the mask ``infos["_final_obs"]``. Seeds as :meth:`SwarmBatch.reset` (swarm b
     gets ``seed + b``). Keyword arguments go to :class:`SwarmBatch` (no shield).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.SAME_STEP}
+    metadata: ClassVar[dict[str, Any]] = _METADATA
 
     def __init__(
         self,
