@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from lagav_env.control.cbf import (
+    DEFAULT_GAMMA,
     INFEASIBLE,
     KEPT,
     PROJECTED,
@@ -289,3 +290,24 @@ def test_inside_the_safety_distance_the_agent_brakes_without_reversing():
     np.testing.assert_allclose(u[1], -500.0 * v[1] / 50.0)  # 50 m/s: the full force, against v
     u, _, _ = filter_swarm(q, np.zeros((2, 2)), np.ones((2, 2)), np.full(2, 500.0), np.ones(2))
     np.testing.assert_array_equal(u, 0.0)  # at rest: no force
+
+
+def closest_approach_of_a_pushed_pair(gamma: float, dt: float = 0.01, steps: int = 300) -> float:
+    """Two unit masses at rest 5.9 m apart (R = 6, D_s = 2), each pushed at the full mu = 500 N
+    toward the other through the filter, integrated by semi-implicit Euler: the smallest distance."""
+    q, v = np.array([[0.0, 0.0], [5.9, 0.0]]), np.zeros((2, 2))
+    push = np.array([[500.0, 0.0], [-500.0, 0.0]])
+    closest = math.inf
+    for _ in range(steps):
+        u, _, _ = filter_swarm(q, v, push, np.full(2, 500.0), np.ones(2), gamma=gamma, dt=dt)
+        v += dt * u
+        q += dt * v
+        closest = min(closest, float(np.linalg.norm(q[0] - q[1])))
+    return closest
+
+
+def test_the_default_gain_keeps_a_pushed_pair_apart_where_the_references_does_not():
+    """Why DEFAULT_GAMMA is 1e-3: with gamma h^2 dt far above 1 (the reference's gamma = 1) the
+    sampled filter overshoots h = 0 within a step and the pair ends inside D_s."""
+    assert closest_approach_of_a_pushed_pair(DEFAULT_GAMMA) > 2.0
+    assert closest_approach_of_a_pushed_pair(1.0) < 2.0
