@@ -20,6 +20,7 @@ njit_leaf = njit(cache=True, _nrt=False)
 #: Batches of fewer swarms than this are stepped by one thread (:func:`lagav_env.sim.advance_batch`,
 #: :func:`lagav_env.sensing.sense_swarms`): starting a parallel region costs tens of microseconds on
 #: an idle machine and up to a scheduler slice, milliseconds, on a busy one (a trainer's own threads
-#: included), against some 50 us per swarm of 12 agents. Measured on the shared 2-core machine: 2
-#: swarms ran 8x slower with numba's two threads than the PettingZoo copies, 64 swarms 3.6x faster.
+#: included), against some 50 us per swarm of 12 agents. Measured on the shared 2-core machine
+#: (circle N = 8, the SB3 VecEnv's step against PettingZoo copies): threads for every batch ran 2
+#: swarms at 0.13x the copies; with this threshold, 2 swarms at 1.9x, 16 at 4.8x, 64 at 7.6x.
 PARALLEL_MIN_SWARMS = 64

@@ -246,18 +246,19 @@ class SwarmBatch:
     def _observe(self, swarms: np.ndarray | None = None) -> np.ndarray:
         """Observations (len(swarms), N, D) of the swarms indexed by ``swarms`` (default all); each
         swarm's sensor imperfections are drawn from its own generator."""
-        idx = np.arange(self.num_envs) if swarms is None else swarms
-        m, N, K, n = len(idx), self.N, self.K, self.n
+        rows = slice(None) if swarms is None else swarms  # all swarms: views, no copies
+        q, v = self.q[rows], self.v[rows]
+        offset = self.goals[rows] - q
+        m, N, K, n = q.shape[0], self.N, self.K, self.n
         rel_pos, rel_vel, mask = np.empty((m, N, K, n)), np.empty((m, N, K, n)), np.empty((m, N, K))
-        q, v, offset = self.q[idx], self.v[idx], self.goals[idx] - self.q[idx]
         in_range = np.empty((m, N), dtype=np.int64)
         sense_swarms(q, v, self.params.R, rel_pos, rel_vel, mask, in_range)
-        self._in_range[idx] = in_range
+        self._in_range[rows] = in_range
         R, noise, dropout = self.params.R, self._episode.obs_noise, self._episode.obs_dropout
         if noise == 0 and dropout == 0:  # nothing drawn: one call for them all
             return observations(self.layout, offset, v, rel_pos, rel_vel, mask, None, R, 0.0, 0.0)
         out = np.empty((m, N, self.layout.size), dtype=np.float32)
-        for k, b in enumerate(idx):
+        for k, b in enumerate(range(self.num_envs) if swarms is None else swarms):
             rng = self._rngs[b]
             parts = offset[k], v[k], rel_pos[k], rel_vel[k], mask[k]
             out[k] = observations(self.layout, *parts, rng, R, noise, dropout)
