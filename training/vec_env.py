@@ -14,8 +14,8 @@ pins (SuperSuit 3.11, SB3 2.9, Gymnasium 1.4, PettingZoo 1.28), that stack
   this environment that does not end in arrival ends by truncation at ``max_cycles``.
 
 The adapters below do both (the seeds of SB3's ``VecEnv.seed`` reach ``reset(seed=...)``;
-``terminal_observation`` and ``TimeLimit.truncated`` per slot, as SB3's ``DummyVecEnv`` does) in
-one small class. It relies on what the environment guarantees: a fixed agent set, one shared
+``terminal_observation`` and ``TimeLimit.truncated`` per slot, as SB3's ``DummyVecEnv`` does),
+each in one small class. They rely on what the environment guarantees: a fixed agent set, one shared
 observation and action space, and episodes that end for all agents at once (then the copy is
 reset at once, like SB3's own vectorised envs).
 """
