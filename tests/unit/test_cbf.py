@@ -23,11 +23,13 @@ from lagav_env.control.cbf import (
     QP_TOL,
     barrier_rate,
     cbf_forces,
+    cbf_forces_sensed,
     pair_barrier,
     pair_bound,
     project_ball_halfspaces,
     qp_scratch,
 )
+from lagav_env.control.faults import read_pair, sensor_faults
 
 GRID = {2: 601, 3: 81}  # points per axis of the reference grid over [-1, 1]^n
 
@@ -165,6 +167,27 @@ def test_degenerate_instances():
     assert status == PROJECTED and np.allclose(x, [1.0, 0.0])
 
 
+def test_dependent_rows_met_before_the_optimum_are_skipped():
+    # rows 0 and 1 coincide: their pair, the first pair tried, has a singular Gram matrix
+    status, x = solve([3.0, 3.0], [[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]], [0.5, 0.5, 0.5])
+    assert status == PROJECTED
+    np.testing.assert_allclose(x, [0.5, 0.5], atol=1e-12)
+
+
+def test_a_row_violated_by_less_than_the_tolerance_leaves_a_feasible_point():
+    status, x = solve([0.3, 0.4], [[1.0, 0.0]], [-1.0 - 0.2 * QP_TOL])  # just past tangent
+    assert status == PROJECTED and np.allclose(x, [-1.0, 0.0], atol=1e-9)
+    assert solve([0.3, 0.4], [[1.0, 0.0]], [-1.0 - 5 * QP_TOL])[0] == INFEASIBLE
+
+
+def test_a_feasible_point_of_the_sphere_without_kkt_multipliers_is_passed_over():
+    """Row 0's circle point (0.5, 0.866) is feasible and tried first, but its multiplier is
+    negative (``g.y - (1 + nu) c = 1.5 - 3.46 * 0.5 < 0``); the optimum lies on row 1's circle."""
+    status, x = solve([1.5, 3.0], [[1.0, 0.0], [0.0, 1.0]], [0.5, 0.88])
+    assert status == PROJECTED
+    np.testing.assert_allclose(x, [math.sqrt(1 - 0.88**2), 0.88], atol=1e-12)
+
+
 def test_a_two_dimensional_lens_has_its_vertex_as_optimum():
     # two half-planes whose intersection with the ball is a thin lens; y far beyond its vertex
     a = 0.2
@@ -288,8 +311,11 @@ def test_inside_the_safety_distance_the_agent_brakes_without_reversing():
     assert list(status) == [INFEASIBLE, INFEASIBLE] and h_min == -math.inf
     np.testing.assert_allclose(u[0], [-200.0, 0.0])  # m |v| / dt = 200 N stops it within the step
     np.testing.assert_allclose(u[1], -500.0 * v[1] / 50.0)  # 50 m/s: the full force, against v
-    u, _, _ = filter_swarm(q, np.zeros((2, 2)), np.ones((2, 2)), np.full(2, 500.0), np.ones(2))
-    np.testing.assert_array_equal(u, 0.0)  # at rest: no force
+    u, _, _ = filter_swarm(
+        q, np.array([[0.5, 0.0], [0.0, 0.0]]), np.ones((2, 2)), np.full(2, 500.0), np.ones(2)
+    )
+    np.testing.assert_allclose(u[0], [-50.0, 0.0])  # slow: m |v| / dt = 50 N
+    np.testing.assert_array_equal(u[1], 0.0)  # at rest: no force
 
 
 def closest_approach_of_a_pushed_pair(gamma: float, dt: float = 0.01, steps: int = 300) -> float:
@@ -311,3 +337,62 @@ def test_the_default_gain_keeps_a_pushed_pair_apart_where_the_references_does_no
     sampled filter overshoots h = 0 within a step and the pair ends inside D_s."""
     assert closest_approach_of_a_pushed_pair(DEFAULT_GAMMA) > 2.0
     assert closest_approach_of_a_pushed_pair(1.0) < 2.0
+
+
+def sensing_swarm():
+    """Agent 0 pushed toward agent 1 (5.95 m off, approaching: inside R, its row binds); agent 2
+    8 m off and closing at 100 m/s (beyond R: no row, though it would bind); agent 3 alone."""
+    q = np.array([[0.0, 0.0], [5.95, 0.0], [0.0, 8.0], [20.0, 20.0]])
+    v = np.array([[10.0, 0.0], [-10.0, 0.0], [0.0, -100.0], [0.0, 0.0]])
+    u_ext = np.array([[500.0, 0.0], [-500.0, 0.0], [0.0, 0.0], [-500.0, 0.0]])
+    return q, v, u_ext, np.full(4, 500.0), np.ones(4)
+
+
+def filter_sensed(q, v, u_ext, mu, mass, sensor, qh, vh, tick=5, R=6.0, Ds=2.0, gamma=DEFAULT_GAMMA, dt=0.01):
+    N, n = q.shape
+    keep, sub, work = qp_scratch(N)
+    u = np.empty((N, n))
+    status = np.empty(N, dtype=np.int64)
+    cbf_forces_sensed(
+        q, v, u_ext, mu, mass, R, Ds, gamma, dt, u, status, np.empty((N, n)), np.empty(N), keep, sub, work,
+        np.empty(n), np.empty(n), sensor, qh, vh, tick,
+    )  # fmt: skip
+    return u, status
+
+
+def test_the_sensing_path_with_exact_readings_is_the_perfect_filter():
+    """A delayed sensor whose history holds the current state reads the truth: the all-pairs path
+    it takes must give the perfect filter's forces bit for bit (rows by range R, none for self)."""
+    q, v, u_ext, mu, mass = sensing_swarm()
+    expected, expected_status, _ = filter_swarm(q, v, u_ext, mu, mass, gamma=DEFAULT_GAMMA)
+    assert list(expected_status) == [PROJECTED, PROJECTED, KEPT, KEPT]
+    np.testing.assert_array_equal(expected[3], u_ext[3])
+    history = np.stack([q, q]), np.stack([v, v])
+    u, status = filter_sensed(q, v, u_ext, mu, mass, sensor_faults(delay=1), *history)
+    np.testing.assert_array_equal(status, expected_status)
+    np.testing.assert_array_equal(u, expected)
+
+
+def test_each_agent_filters_against_its_own_noisy_readings():
+    """Under noise, agent i's force is the perfect filter's for the swarm as i reads it: neighbour
+    j at ``q_i - dp~_ij`` with velocity ``v_i - dv~_ij`` (:func:`read_pair`)."""
+    q, v, u_ext, mu, mass = sensing_swarm()
+    sensor = sensor_faults(noise=0.3, vel_noise=2.0, seed=11)
+    history = q[None].copy(), v[None].copy()
+    u, status = filter_sensed(q, v, u_ext, mu, mass, sensor, *history)
+    N, n = q.shape
+    for i in range(N):
+        seen_q, seen_v = [q[i]], [v[i]]
+        for j in range(N):
+            dp, dv = np.empty(n), np.empty(n)
+            if j != i and read_pair(q, v, *history, 5, sensor, i, j, dp, dv, np.empty(n)):
+                seen_q.append(q[i] - dp)
+                seen_v.append(v[i] - dv)
+        k = len(seen_q)
+        rows = np.r_[i, [j for j in range(N) if j != i]][:k]  # mu = 500, m = 1 for all: any order
+        alone, alone_status, _ = filter_swarm(
+            np.array(seen_q), np.array(seen_v), u_ext[rows], mu[:k], mass[:k], gamma=DEFAULT_GAMMA
+        )
+        assert status[i] == alone_status[0], i
+        np.testing.assert_allclose(u[i], alone[0], rtol=1e-12, atol=1e-9)
+    assert list(status[:2]) == [PROJECTED, PROJECTED]  # the noise leaves the binding rows binding
