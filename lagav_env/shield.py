@@ -86,111 +86,53 @@ or bank level.
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils import BaseParallelWrapper
 
-from lagav_env import checks
-from lagav_env.certificate import (
-    Certificate,
-    certify,
-    size_tanks,
-    tank_certificate,
-    tank_sizes,
-    with_sensing,
-)
-from lagav_env.control.cbf import DEFAULT_GAMMA, cbf_forces, qp_scratch
-from lagav_env.control.faults import is_perfect, sensor_faults
+from lagav_env.certificate import Certificate
+from lagav_env.control.faults import is_perfect
 from lagav_env.env import LagavParallelEnv
-from lagav_env.robust import fault_premises, fault_reserve
-from lagav_env.saturation import saturate
 from lagav_env.sensing import ObservationLayout
-from lagav_env.shield_modes import MODE_ONLY_OPTIONS, SHIELD_MODES, SHIELD_MODES_BY_NAME
-from lagav_env.state import (
-    CBF_INFEASIBLE,
-    MAX_DV,
-    MAX_EXCESS,
-    SHIELD_ACTIVE,
-    SHIELD_DELTA,
-    W_START,
-    WINDOW_COLUMNS,
-    kernel_config,
+from lagav_env.shield_modes import MODE_ONLY_OPTIONS, SHIELD_MODES
+from lagav_env.shielding import (
+    CBF_CAVEAT,
+    DEFAULT_MARGIN,
+    DEFAULT_REFILL,
+    NO_CERTIFICATE,
+    SENSING_KEYS,
+    CertificateWarning,
+    ConditionalGuarantee,
+    clip_into,
+    extra_observation,
+    kernel_inputs,
+    lost_certificate,
+    observation_bounds,
+    robust_reserve,
+    sensing_premises,
+    shield_config,
+    shield_infos,
+    start_certificate,
 )
+from lagav_env.state import CBF_INFEASIBLE, MAX_DV, MAX_EXCESS, WINDOW_COLUMNS
 
-#: What the ``cbf`` shield's report says first: its guarantee is conditional.
-CBF_CAVEAT = "CBF: safe only while every QP is feasible; feasibility under ||u|| <= mu is not guaranteed"
-#: Default share of the damping's dissipation that refills a tank (rho, docs/design.md#tank-sizing).
-#: With 1, W is constant in continuous time (still W(t) <= W(0)): a tank gets back what the damping takes
-#: from the motion it paid for, so agents can travel any distance on a fixed budget; below 1 every
-#: metre drains it. Measured (one agent, the tank of the N = 8 circle, mu = 200 N, kappa = 1, 40 m
-#: to go): 0.5 stalls after 18 m, 0.9 arrives with a third of its tank left, 1 with all of it.
-DEFAULT_REFILL = 1.0
-#: Default relative margin of the certificate (covers the discrete increase of W).
-DEFAULT_MARGIN = 0.1
-
-
-class CertificateWarning(UserWarning):
-    """The shield's certificate does not hold for an initial state: the episode runs unproved."""
-
-
-@dataclass(frozen=True)
-class ConditionalGuarantee:
-    """The ``cbf`` shield's account of an initial state: no certificate, a condition.
-
-    The pairwise barriers ``h_ij`` stay non-negative, so no pair comes within r, in continuous
-    time, provided every agent's QP is feasible at every instant and ``h_ij >= 0`` whenever a
-    neighbour enters the sensing radius; nothing bounds the force needed under ``||u|| <= mu``, so
-    nothing can be certified at a reset. ``min_barrier`` is the smallest ``h_ij(0)`` over the
-    pairs within R (``inf``: none; ``-inf``: a pair already within r).
-    """
-
-    min_barrier: float
-    gamma: float
-    name: str = "CBF-QP (Wang, Ames, Egerstedt 2017)"
-
-    @property
-    def collision_free(self) -> bool:
-        """Never proved: feasibility of the QPs is not guaranteed."""
-        return False
-
-    @property
-    def failed_premises(self) -> tuple[str, ...]:
-        return ("every QP feasible (not guaranteed under ||u|| <= mu)",)
-
-    def as_dict(self) -> dict:
-        return {
-            "name": self.name,
-            "min_barrier": self.min_barrier,
-            "gamma": self.gamma,
-            "collision_free": False,
-            "failed_premises": list(self.failed_premises),
-        }
-
-    def report(self) -> str:
-        """A short human-readable account."""
-        return "\n".join(
-            [
-                CBF_CAVEAT,
-                f"h_ij(0) >= 0 for every pair within R ? {self.min_barrier >= 0} "
-                f"(smallest h_ij(0) = {self.min_barrier:.4g} m/s; gamma = {self.gamma:g})",
-                f"verdict: NOT certified by {self.name}",
-            ]
-        )
-
-
-#: The keys of the ``sensing`` option: :func:`lagav_env.control.faults.sensor_faults`'s bounds.
-SENSING_KEYS = frozenset({"noise", "vel_noise", "delay", "dropout"})
-#: Why a mode without a certificate cannot be strict.
-NO_CERTIFICATE = {
-    "additive": "no guarantee: it bounds the force, not the energy that brings agents together",
-    "cbf": CBF_CAVEAT,
-}
+__all__ = [
+    "CBF_CAVEAT",
+    "DEFAULT_MARGIN",
+    "DEFAULT_REFILL",
+    "MODE_ONLY_OPTIONS",
+    "NO_CERTIFICATE",
+    "SENSING_KEYS",
+    "SHIELD_MODES",
+    "CertificateWarning",
+    "ConditionalGuarantee",
+    "ShieldedEnv",
+    "shield",
+]
 
 
 class ShieldedEnv(BaseParallelWrapper):
@@ -214,96 +156,43 @@ class ShieldedEnv(BaseParallelWrapper):
                 f"shield() wraps a lagav_env.LagavParallelEnv itself (not another wrapper), got "
                 f"{type(env).__name__}; apply other wrappers around the shielded env"
             )
-        if mode not in SHIELD_MODES:
-            raise ValueError(f"unknown shield mode {mode!r}; modes: {sorted(SHIELD_MODES)}")
-        if env.action_mode != "unit":
+        if mode in SHIELD_MODES and env.action_mode != "unit":
             raise ValueError(
                 f"the shield defines its own actions in [-1, 1]^n; create the env with action_mode='unit', "
                 f"not {env.action_mode!r}"
             )
-        spec = SHIELD_MODES_BY_NAME[mode]
-        strict = checks.flag("strict", strict)
-        if strict and not spec.certified:
-            raise ValueError(
-                f"the {mode} shield has no certificate ({NO_CERTIFICATE[mode]}), so strict=True cannot hold; "
-                "use 'setpoint' or 'tank'"
-            )
-        margin = checks.in_range(
-            "margin",
-            margin,
-            0,
-            1,
-            low_open=True,
-            high_open=True,
-            note="(it covers the discrete increase of W)",
-        )
-        refill = checks.in_range(
-            "refill", refill, 0, 1, note="(the share of dissipation that refills a tank or bank)"
-        )
-        given = {
-            "waypoint_range": waypoint_range,
-            "tank_size": tank_size,
-            "cbf_gamma": cbf_gamma,
-            "robust": robust,
-        }
-        for option, modes in MODE_ONLY_OPTIONS.items():
-            if mode not in modes and given[option] is not None:
-                raise ValueError(f"{option} applies to the {' and '.join(map(repr, modes))} shield only")
-        if sensing is not None and not isinstance(sensing, Mapping):
-            raise ValueError(
-                f"sensing must be a mapping with keys from {sorted(SENSING_KEYS)}, got {sensing!r}"
-            )
-        unknown = sorted(set(sensing or ()) - SENSING_KEYS, key=str)
-        if unknown:
-            raise ValueError(f"unknown sensing option(s) {unknown}; allowed: {sorted(SENSING_KEYS)}")
-        robust = robust is not None and checks.flag("robust", robust)
+        params = env.scenario.params
+        config = shield_config(
+            params, env.method, mode, strict, waypoint_range=waypoint_range, tank_size=tank_size,
+            margin=margin, refill=refill, cbf_gamma=cbf_gamma, sensing=sensing, robust=robust,
+        )  # fmt: skip
         super().__init__(env)
+        #: The checked options and what follows from them (:class:`lagav_env.shielding.ShieldConfig`).
+        self.config = config
         #: What the shield's pair terms read (:func:`lagav_env.control.faults.sensor_faults`); its
         #: seed is drawn per episode from the env's generator.
-        self.sensor = sensor_faults(**(sensing or {}))
+        self.sensor = config.sensor
         #: Whether the certificate carries the robust margin for ``sensor`` (:mod:`lagav_env.robust`).
-        self.robust = robust
+        self.robust = config.robust
         self._sensor = self.sensor
         #: The mode's description (:class:`lagav_env.shield_modes.ShieldMode`).
-        self.spec = spec
+        self.spec = config.spec
         self.shield_mode = mode
         #: What an action sets: ``"waypoint"`` or ``"force"``; whether the kernel adds the
         #: avoidance term and the damping to the policy's force.
-        self.action_kind, self.adds_avoidance = spec.action_kind, spec.adds_avoidance
-        self.strict = strict
-        self.margin = margin
-        self.refill = refill
-        params = env.scenario.params
-        self.waypoint_range = None
-        if mode == "setpoint":
-            self.waypoint_range = checks.positive(
-                "waypoint_range", params.R if waypoint_range is None else waypoint_range, note="(m)"
-            )
-        self._tank_size = None if tank_size is None else tank_sizes(params, tank_size)
+        self.action_kind, self.adds_avoidance = config.spec.action_kind, config.spec.adds_avoidance
+        self.strict, self.margin, self.refill = config.strict, config.margin, config.refill
+        self.waypoint_range = config.waypoint_range
         #: The gain of the CBF-QP's class-K function ``gamma h^3`` (cbf only, else None).
-        self.cbf_gamma = None
-        if mode == "cbf":
-            self.cbf_gamma = checks.positive("cbf_gamma", DEFAULT_GAMMA if cbf_gamma is None else cbf_gamma)
-        gamma = DEFAULT_GAMMA if self.cbf_gamma is None else self.cbf_gamma
-        self._cfg = kernel_config(params, env.method, spec.kernel_mode, self.refill, gamma)
+        self.cbf_gamma = config.cbf_gamma
         #: Newtons per unit of action, per agent, in the force modes (None for setpoint); the
         #: actions are norm-saturated to the unit ball, so this is also the largest force asked for.
-        self.force_scale = None if spec.force_scale is None else spec.force_scale(params)
-        self.force_limit = self.force_scale
+        self.force_scale = self.force_limit = config.force_scale
         #: The energy store the observation and info report (``"bank"``, ``"tank"`` or None).
-        self.store = spec.store_for(params)
+        self.store = config.store
         self.banked = self.store == "bank"
-        extra = (("setpoint", (env.n,)),) if spec.action_kind == "waypoint" else ()
-        extra += ((self.store, (1,)),) if self.store else ()
-        #: Whether the observation gains fields beyond the plain env's (the set-point offset, a store's fill).
-        self._extends_observation = bool(extra)
-        self.layout = ObservationLayout(env.layout.fields + extra)
-        self.observation_bounds = dict(env.observation_bounds)
-        if spec.certified:
-            eta = max(agent.eta for agent in params.agents)  # Prop. 4.4: ||q_i'|| <= eta_i
-            self.observation_bounds.update(velocity=(-eta, eta), neighbors_vel=(-2 * eta, 2 * eta))
-        if self.store:
-            self.observation_bounds[self.store] = (0.0, 1.0)
+        self.layout = ObservationLayout(env.layout.fields + config.extra_fields)
+        self.observation_bounds = observation_bounds(config, env.observation_bounds, params)
         self._obs_low, self._obs_high = self.layout.bounds(self.observation_bounds)
         self._obs_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         self._warned = False
@@ -339,119 +228,60 @@ class ShieldedEnv(BaseParallelWrapper):
     def reset(self, seed: int | None = None, options: Mapping | None = None):
         observations, infos = self.env.reset(seed=seed, options=options)
         env = self.env
-        scenario = env.scenario
+        state = env._state
         perfect = is_perfect(self.sensor)
         self._sensor = (
             self.sensor if perfect else self.sensor._replace(seed=int(env.np_random.integers(2**63)))
         )
-        env._state.start_sensing(self.sensor.delay)
-        self.certificate = self._certificate(scenario, self._fault_reserve())
-        if self.spec.certified and not perfect:
-            self.certificate = with_sensing(self.certificate, self._sensing_premises())
+        state.start_sensing(self.sensor.delay)
+        params, kernel_dt = env.scenario.params, env.dt / env.substeps
+        reserve = robust_reserve(self.config, params, kernel_dt, env.max_cycles * env.dt)
+        premises = (
+            None if perfect or not self.spec.certified else sensing_premises(self.config, params, kernel_dt)
+        )
+        self.certificate, problems = start_certificate(
+            self.config, env.scenario, state.q, state.v, state.store, state.store_cap, reserve, premises
+        )
+        if self.shield_mode == "tank":
+            self.tank_cap = state.store_cap.copy()
         self._infeasible_total[:] = 0
         self.certified = self.certificate is not None and self.certificate.collision_free
-        if self.spec.certified and not self.certified:
-            self._report_uncertified(
-                f"the certificate does not hold for this initial state (failed: "
-                f"{', '.join(self.certificate.failed_premises) or 'the barrier inequality'}; W(0) = "
-                f"{self.certificate.V0:.4f} against the barrier {self.certificate.sharp.rhs:.4f})"
-            )
+        for why in problems:
+            self._report_uncertified(why)
         self._add_infos(infos, np.zeros((env.N, WINDOW_COLUMNS)), 0.0, 0.0)
         return self._observe(observations), infos
 
     def step(self, actions: Mapping[str, Any]):
         env = self.env
-        a = env._stack_actions(actions)
-        a = saturate(a)  # into the unit ball, the direction kept
-        if self.action_kind == "waypoint":
-            env._advance(self._cfg, goal=env._state.q + self.waypoint_range * a, sensor=self._sensor)
-        else:
-            env._advance(self._cfg, u_ext=self.force_scale[:, None] * a, sensor=self._sensor)
+        a = env._stack_actions(actions)  # checks the phase and the actions first
+        env._advance(self._cfg, **kernel_inputs(self.config, env._state.q, a), sensor=self._sensor)
         observations, rewards, terminations, truncations, infos = env._conclude()
         window, diag = env._diag.window, env._diag.diag
-        if self.certified and diag[W_START] + diag[MAX_EXCESS] >= self.certificate.sharp.rhs:
-            self.certified = False  # the discrete increase of W used up the margin
-            self._report_uncertified(
-                f"W(0) = {diag[W_START]:.4f} plus its discrete increase {diag[MAX_EXCESS]:.4g} reached "
-                f"the barrier {self.certificate.sharp.rhs:.4f} at t = {env._state.t:.2f} s; enlarge margin "
-                "or shorten dt"
-            )
+        if self.certified:
+            why = lost_certificate(self.certificate, diag, env._state.t)
+            if why is not None:
+                self.certified = False  # the discrete increase of W used up the margin
+                self._report_uncertified(why)
         self._infeasible_total += window[:, CBF_INFEASIBLE].astype(np.int64)
         self._add_infos(infos, window, diag[MAX_EXCESS], diag[MAX_DV])
         return self._observe(observations), rewards, terminations, truncations, infos
 
     # -- internals ----------------------------------------------------------------------------------
 
-    def _certificate(self, scenario, reserve: float) -> Certificate | ConditionalGuarantee | None:
-        """The mode's certificate for the reset's start (the tank mode fills its tanks first)."""
-        if self.shield_mode == "setpoint":
-            return certify(scenario, reserve=reserve)
-        if self.shield_mode == "tank":
-            state = self.env._state
-            self.tank_cap = self._size_tanks(scenario, reserve)
-            state.store[:] = self.tank_cap
-            state.store_cap[:] = self.tank_cap
-            return tank_certificate(scenario, self.tank_cap, reserve)
-        if self.shield_mode == "cbf":
-            return ConditionalGuarantee(self._initial_barrier(), self.cbf_gamma)
-        return None
+    @property
+    def _cfg(self):
+        return self.config.cfg
 
     def _add_infos(self, infos: dict[str, dict], window: np.ndarray, w_increase: float, w_step: float):
         """Add the shield's keys to each agent's info from the step's per-agent ``window`` (zeros at
         reset, so the keys and their types are the same at reset and at every step)."""
         env = self.env
+        arrays = shield_infos(
+            self.config, window, self.certified, self._infeasible_total, w_increase, w_step, env._state.store
+        )
         for agent, info in infos.items():
             i = env.agent_name_mapping[agent]
-            info["shield_active"] = bool(window[i, SHIELD_ACTIVE] > 0)
-            info["shield_delta"] = float(window[i, SHIELD_DELTA])
-            info["certified"] = self.certified
-            if not self.spec.tracks_energy:  # no energy to report (cbf); the QPs that failed instead
-                info["cbf_infeasible"] = int(window[i, CBF_INFEASIBLE])
-                info["cbf_infeasible_total"] = int(self._infeasible_total[i])
-                continue
-            info["w_increase"] = float(w_increase)
-            info["w_step_increase"] = float(w_step)
-            if self.store:
-                info[self.store] = float(env._state.store[i])
-
-    def _initial_barrier(self) -> float:
-        """The smallest ``h_ij`` over the pairs within R at the current state (the CBF-QP's own)."""
-        state, params = self.env._state, self.env.scenario.params
-        N, n = state.q.shape
-        keep, sub, work = qp_scratch(N)
-        ag, status, forces = params.kernel, np.empty(N, dtype=np.int64), np.empty((N, n))
-        h_min = cbf_forces(
-            state.q, state.v, np.zeros((N, n)), ag.mu, ag.vp[:, 0], params.R, params.r, self.cbf_gamma, 1.0,
-            forces, status, np.empty((N, n)), np.empty(N), keep, sub, work, np.empty(n), np.empty(n),
-        )  # fmt: skip
-        return float(h_min)
-
-    def _fault_reserve(self) -> float:
-        """The robust margin for the episode's horizon (0 without ``robust`` or with a margin-free
-        fault, whose premise then fails instead)."""
-        env = self.env
-        if not self.robust:
-            return 0.0
-        reserve = fault_reserve(
-            env.scenario.params, self.sensor, env.dt / env.substeps, self.refill, env.max_cycles * env.dt
-        )
-        return reserve if math.isfinite(reserve) else 0.0
-
-    def _sensing_premises(self) -> dict[str, bool]:
-        """Imperfect sensing: the robust margin's premises, or the plain fact that there is none."""
-        if not self.robust:
-            return {"perfect sensing (or robust=True, with bounded faults)": False}
-        env = self.env
-        return fault_premises(env.scenario.params, self.sensor, env.dt / env.substeps)
-
-    def _size_tanks(self, scenario, reserve: float) -> np.ndarray:
-        if self._tank_size is not None:
-            return self._tank_size.copy()
-        try:
-            return size_tanks(scenario, self.margin, reserve)
-        except ValueError as err:
-            self._report_uncertified(f"{err}; tanks left empty")
-            return np.zeros(scenario.params.N)
+            info.update({key: value[i].item() for key, value in arrays.items()})
 
     def _report_uncertified(self, why: str) -> None:
         """``strict``: end the episode and raise; otherwise warn once (``info["certified"]`` tells)."""
@@ -465,33 +295,28 @@ class ShieldedEnv(BaseParallelWrapper):
 
     def _observe(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         env = self.env
-        if not self._extends_observation:
+        if not self.config.extra_fields:
             return observations
         state = env._state
-        parts = [state.qo - state.q] if self.action_kind == "waypoint" else []
-        if self.store:  # the store's fill
-            fill = np.divide(state.store, state.store_cap, out=np.zeros(env.N), where=state.store_cap > 0)
-            parts.append(fill[:, None])
-        extra = np.concatenate(parts, axis=1)
+        extra = extra_observation(self.config, state.q, state.qo, state.store, state.store_cap)
         joined = {
             a: np.concatenate([obs, extra[env.agent_name_mapping[a]].astype(np.float32)])
             for a, obs in observations.items()
         }
         if self.spec.certified:  # only these bound the speeds
-            fast = np.abs(env._state.v).max(initial=0.0) > self.observation_bounds["velocity"][1]
+            fast = np.abs(state.v).max(initial=0.0) > self.observation_bounds["velocity"][1]
             if fast or env.obs_noise > 0:  # else every entry is within its bounds: no per-agent check
                 for obs in joined.values():
-                    outside = (obs < self._obs_low) | (obs > self._obs_high)
-                    if outside.any():
-                        self._clip(obs, outside)
+                    field = clip_into(obs, self._obs_low, self._obs_high, self.layout)
+                    if field is not None:
+                        self._warn_clipped(field)
         return joined
 
-    def _clip(self, obs: np.ndarray, outside: np.ndarray) -> None:
-        """Clip ``obs`` into the space; only a start that Prop. 4.4 does not cover (a speed above
-        eta: the reset reported it uncertified) gets here. Warns once."""
+    def _warn_clipped(self, field: str) -> None:
+        """Only a start that Prop. 4.4 does not cover (a speed above eta: the reset reported it
+        uncertified) gets an observation outside the space. Warns once."""
         if not self._warned_clip:
             self._warned_clip = True
-            field = next(name for name, s in self.layout.slices().items() if outside[s].any())
             warnings.warn(
                 f"observation field {field!r} left its bounds {self.observation_bounds[field]} (a speed "
                 "above Prop. 4.4's eta, from an uncertified start); clipped into the observation space "
@@ -499,7 +324,6 @@ class ShieldedEnv(BaseParallelWrapper):
                 CertificateWarning,
                 stacklevel=4,
             )
-        np.clip(obs, self._obs_low, self._obs_high, out=obs)
 
 
 def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **options: Any) -> ShieldedEnv:
