@@ -23,13 +23,19 @@ episode, drawn from its own generator. Each swarm's generator is seeded once, by
 (``seed + b``, or ``seed[b]`` for a sequence), and continues across its episodes and across
 resets given no seed for it.
 
-This core runs the environment without a shield (:data:`lagav_env.state.MODE_FORCE`); the shields
-(:func:`lagav_env.shield`) run on the PettingZoo env.
+Shields: ``shield`` (a mode of :func:`lagav_env.shield`), ``strict`` and ``shield_options`` (that
+function's options, but ``sensing``) run every swarm under the shield, as :func:`lagav_env.parallel_env`
+does: the same kernel mode, action mapping, observation fields, certificate at each episode's start
+and info keys (:mod:`lagav_env.shielding`), each key a (B, N) array. The sensing faults of the
+shields' pair terms run on the PettingZoo shield only. Under ``strict``, a swarm whose new
+episode is not certified raises, from ``reset`` or from the ``step`` that restarted it; otherwise
+the batch warns once and ``infos["certified"]`` tells. :meth:`certificate` gives swarm b's.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import warnings
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -37,13 +43,38 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from lagav_env import checks
-from lagav_env.control.faults import PERFECT
+from lagav_env.control.faults import PERFECT, is_perfect
 from lagav_env.control.law import avoidance_sum
 from lagav_env.episode import cap_actions, episode_spec, observations, rewards
 from lagav_env.scenario import Scenario
 from lagav_env.sensing import ObservationLayout, base_layout, sense_swarms
+from lagav_env.shield_modes import SHIELD_MODES
+from lagav_env.shielding import (
+    CertificateWarning,
+    ShieldConfig,
+    clip_into,
+    extra_observation,
+    kernel_inputs,
+    lost_certificate,
+    observation_bounds,
+    robust_reserve,
+    shield_config,
+    shield_infos,
+    start_certificate,
+)
 from lagav_env.sim import advance_batch
-from lagav_env.state import MAX_CLOSE, MAX_RATIO, MODE_FORCE, NEAREST, Diagnostics, kernel_config
+from lagav_env.state import (
+    CBF_INFEASIBLE,
+    MAX_CLOSE,
+    MAX_DV,
+    MAX_EXCESS,
+    MAX_RATIO,
+    MODE_FORCE,
+    NEAREST,
+    WINDOW_COLUMNS,
+    Diagnostics,
+    kernel_config,
+)
 
 Seed = int | Sequence[int | None] | None
 #: The per-agent info keys, each a (B, N) array in ``infos``.
@@ -57,20 +88,41 @@ class SwarmBatch:
     ``num_steps`` (B,) of each swarm's episode; :meth:`scenario` gives swarm b's scenario.
     """
 
-    def __init__(self, scenario: str | Scenario = "circle", num_envs: int = 1, **options: Any):
+    def __init__(
+        self,
+        scenario: str | Scenario = "circle",
+        num_envs: int = 1,
+        *,
+        shield: str | None = None,
+        strict: bool = False,
+        shield_options: Mapping[str, Any] | None = None,
+        **options: Any,
+    ):
         self._episode = spec = episode_spec(scenario, options)
         self.num_envs = B = checks.integer("num_envs", num_envs, 1)
         self.dt, self.substeps, self.max_cycles = spec.dt, spec.substeps, spec.max_cycles
         self._rngs = [seeding.np_random(None)[0] for _ in range(B)]
         self._scenarios = [spec.build_scenario(self._rngs[0])] * B
         params = self.params = self._scenarios[0].params
-        self._cfg = kernel_config(params, spec.method, MODE_FORCE)
         self.N, self.n, self.K = N, n, K = params.N, params.n, params.neighbor_slots
         self.mu = params.column("mu")
+        #: The shield's checked options (:class:`lagav_env.shielding.ShieldConfig`), or None.
+        self.shield = self._shield_config(shield, strict, shield_options, spec)
+        #: The shield mode (None: the plain environment, as the PettingZoo env's ``shield_mode``).
+        self.shield_mode = shield
+        self._cfg = kernel_config(params, spec.method, MODE_FORCE) if shield is None else self.shield.cfg
         self.force_scale = self.mu if spec.action_mode == "unit" else np.ones(N)
-        self.layout: ObservationLayout = base_layout(n, K)
+        self._base_layout = base = base_layout(n, K)
         bounds = {"neighbors_pos": (-params.R, params.R), "neighbors_mask": (0.0, 1.0)}
-        self.single_observation_space = spaces.Box(*self.layout.bounds(bounds), dtype=np.float32)
+        if shield is None:
+            self.layout: ObservationLayout = base
+        else:
+            self.layout = ObservationLayout(base.fields + self.shield.extra_fields)
+            bounds = observation_bounds(self.shield, bounds, params)
+        #: The observation bounds by field (as the PettingZoo env's ``observation_bounds``).
+        self.observation_bounds = bounds
+        self._obs_low, self._obs_high = self.layout.bounds(bounds)
+        self.single_observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         if spec.action_mode == "unit":
             agent_spaces = [spaces.Box(-1.0, 1.0, (n,), np.float32)] * N
         else:
@@ -81,9 +133,8 @@ class SwarmBatch:
         self.single_action_space = (
             agent_spaces[0] if all(a == agent_spaces[0] for a in agent_spaces) else None
         )
-        #: No shield runs on this core (the PettingZoo env's ``shield_mode`` is None alike), and it
-        #: does not render (render the PettingZoo env of a swarm's seed instead).
-        self.shield_mode = self.render_mode = None
+        #: The core does not render (render the PettingZoo env of a swarm's seed instead).
+        self.render_mode = None
         self.q, self.v, self.qo = (np.zeros((B, N, n)) for _ in range(3))
         self.store, self.store_cap = np.zeros((B, N)), np.zeros((B, N))
         self.qh, self.vh = np.zeros((B, 1, N, n)), np.zeros((B, 1, N, n))
@@ -102,6 +153,10 @@ class SwarmBatch:
         self._zeros = np.zeros((B, N, n))
         self._final_obs = np.zeros((B, N, self.layout.size), dtype=np.float32)
         self._moving = np.zeros(B, dtype=bool)
+        self._certificates: list = [None] * B
+        self.certified = np.zeros(B, dtype=bool)
+        self._infeasible_total = np.zeros((B, N), dtype=np.int64)
+        self._warned = self._warned_clip = False
         self._started = False
 
     # -- episodes -----------------------------------------------------------------------------------
@@ -123,18 +178,30 @@ class SwarmBatch:
         for b in range(self.num_envs):
             avoidance_sum(self.q[b], R, h, r, np.empty((self.N, self.n)), nearest[b], close[b])
         zero = np.zeros((self.num_envs, self.N))
-        return obs, self._infos(close, nearest, zero, self._reached)
+        infos = self._infos(close, nearest, zero, self._reached)
+        if self.shield is not None:
+            window, w0 = np.zeros((self.num_envs, self.N, WINDOW_COLUMNS)), np.zeros(self.num_envs)
+            infos.update(
+                shield_infos(self.shield, window, self.certified, self._infeasible_total, w0, w0, self.store)
+            )
+        return obs, infos
 
     def step(self, actions: Any):
         """One environment step of every swarm (see the module docstring)."""
         if not self._started:
             raise RuntimeError("step() called before reset(); call reset() first")
-        u = self._check_actions(actions) * self.force_scale[:, None]
+        a = self._check_actions(actions)
+        goal, u = self._zeros, None
+        if self.shield is None:
+            u = a * self.force_scale[:, None]
+        else:
+            inputs = kernel_inputs(self.shield, self.q, a)
+            goal, u = inputs.get("goal", self._zeros), inputs.get("u_ext", self._zeros)
         window = self.window
         window[:] = self._window0
         dt = self.dt / self.substeps
         advance_batch(
-            self.q, self.v, self.qo, self.store, self._zeros, self._zeros, u, self.t, dt, self.substeps,
+            self.q, self.v, self.qo, self.store, goal, self._zeros, u, self.t, dt, self.substeps,
             self.params.kernel, self._cfg, self.store_cap, self.diag, self.counts, window, PERFECT,
             self.qh, self.vh, self.clock,
         )  # fmt: skip
@@ -160,6 +227,8 @@ class SwarmBatch:
         truncate = (self.num_steps >= self.max_cycles) & ~done
         obs = self._observe()
         infos = self._infos(cost, window[..., NEAREST].copy(), requested, arrived)
+        if self.shield is not None:
+            infos.update(self._shield_step(window))
         terminations = np.repeat(done[:, None], self.N, axis=1)
         truncations = np.repeat(truncate[:, None], self.N, axis=1)
         ended = done | truncate
@@ -187,6 +256,11 @@ class SwarmBatch:
     def scenario(self, b: int) -> Scenario:
         """Swarm b's current scenario."""
         return self._scenarios[checks.integer("b", b, 0, self.num_envs - 1)]
+
+    def certificate(self, b: int):
+        """The shield's certificate of swarm b's current episode (None without a shield, or under
+        ``additive``; a :class:`~lagav_env.shielding.ConditionalGuarantee` under ``cbf``)."""
+        return self._certificates[checks.integer("b", b, 0, self.num_envs - 1)]
 
     # -- internals ----------------------------------------------------------------------------------
 
@@ -220,6 +294,68 @@ class SwarmBatch:
         self._moving[b] = scenario.moving_goals
         self._goal_dist[b] = np.linalg.norm(self.goals[b] - self.q[b], axis=-1)
         self._reached[b] = self._goal_dist[b] <= self._episode.arrival_tolerance
+        if self.shield is not None:
+            self._certify(b, scenario)
+
+    def _shield_config(self, mode, strict, options, spec) -> ShieldConfig | None:
+        """The shield's checked options (as :func:`lagav_env.parallel_env` checks them), or None."""
+        if mode is None:
+            if strict or options:
+                raise ValueError(
+                    "strict and shield_options need a shield mode (shield='setpoint', 'tank', ...)"
+                )
+            return None
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"shield_options must be a mapping of shield options, got {options!r}")
+        if mode in SHIELD_MODES and spec.action_mode != "unit":
+            raise ValueError(
+                "the shield defines its own actions in [-1, 1]^n; use action_mode='unit', not "
+                f"{spec.action_mode!r}"
+            )
+        config = shield_config(self.params, spec.method, mode, strict, **(options or {}))
+        if not is_perfect(config.sensor):
+            raise ValueError(
+                "the batched core's shields read their neighbours perfectly; run sensing faults on the "
+                "PettingZoo shield (lagav_env.parallel_env(..., shield=..., shield_options={'sensing': ...}))"
+            )
+        return config
+
+    def _certify(self, b: int, scenario: Scenario) -> None:
+        """Swarm b's certificate for its new episode (the tank mode fills its tanks first)."""
+        reserve = robust_reserve(self.shield, self.params, self.dt / self.substeps, self.max_cycles * self.dt)
+        certificate, problems = start_certificate(
+            self.shield, scenario, self.q[b], self.v[b], self.store[b], self.store_cap[b], reserve
+        )
+        self._certificates[b] = certificate
+        self.certified[b] = certificate is not None and certificate.collision_free
+        self._infeasible_total[b] = 0
+        for why in problems:
+            self._report_uncertified(b, why)
+
+    def _shield_step(self, window: np.ndarray) -> dict[str, np.ndarray]:
+        """The shield's per-step work after the kernel: the certificates' check, and its infos."""
+        diag = self.diag
+        for b in np.flatnonzero(self.certified):
+            why = lost_certificate(self._certificates[b], diag[b], float(self.t[b]))
+            if why is not None:
+                self.certified[b] = False  # the discrete increase of W used up the margin
+                self._report_uncertified(b, why)
+        self._infeasible_total += window[..., CBF_INFEASIBLE].astype(np.int64)
+        return shield_infos(
+            self.shield, window, self.certified, self._infeasible_total, diag[:, MAX_EXCESS], diag[:, MAX_DV],
+            self.store,
+        )  # fmt: skip
+
+    def _report_uncertified(self, b: int, why: str) -> None:
+        """``strict``: raise; otherwise warn once for the batch (``infos["certified"]`` tells)."""
+        message = f"{self.shield_mode} shield, swarm {b}: {why}; the episode runs without a proof"
+        if self.shield.strict:
+            raise ValueError(message)
+        if not self._warned:
+            warnings.warn(
+                message + " (warned once; see infos['certified'])", CertificateWarning, stacklevel=4
+            )
+            self._warned = True
 
     def _update_goals(self) -> None:
         for b in np.flatnonzero(self._moving):
@@ -256,12 +392,29 @@ class SwarmBatch:
         self._in_range[rows] = in_range
         R, noise, dropout = self.params.R, self._episode.obs_noise, self._episode.obs_dropout
         if noise == 0 and dropout == 0:  # nothing drawn: one call for them all
-            return observations(self.layout, offset, v, rel_pos, rel_vel, mask, None, R, 0.0, 0.0)
-        out = np.empty((m, N, self.layout.size), dtype=np.float32)
-        for k, b in enumerate(range(self.num_envs) if swarms is None else swarms):
-            rng = self._rngs[b]
-            parts = offset[k], v[k], rel_pos[k], rel_vel[k], mask[k]
-            out[k] = observations(self.layout, *parts, rng, R, noise, dropout)
+            out = observations(self._base_layout, offset, v, rel_pos, rel_vel, mask, None, R, 0.0, 0.0)
+        else:
+            out = np.empty((m, N, self._base_layout.size), dtype=np.float32)
+            for k, b in enumerate(range(self.num_envs) if swarms is None else swarms):
+                parts = offset[k], v[k], rel_pos[k], rel_vel[k], mask[k]
+                out[k] = observations(self._base_layout, *parts, self._rngs[b], R, noise, dropout)
+        if self.shield is None or not self.shield.extra_fields:
+            return out
+        extra = extra_observation(self.shield, q, self.qo[rows], self.store[rows], self.store_cap[rows])
+        out = np.concatenate([out, extra.astype(np.float32)], axis=-1)
+        if self.shield.spec.certified:  # only these bound the speeds
+            fast = np.abs(v).max(initial=0.0) > self.observation_bounds["velocity"][1]
+            if fast or noise > 0:
+                field = clip_into(out, self._obs_low, self._obs_high, self.layout)
+                if field is not None and not self._warned_clip:
+                    self._warned_clip = True
+                    warnings.warn(
+                        f"observation field {field!r} left its bounds {self.observation_bounds[field]} (a "
+                        "speed above Prop. 4.4's eta, from an uncertified start); clipped into the "
+                        "observation space (warned once)",
+                        CertificateWarning,
+                        stacklevel=3,
+                    )
         return out
 
     def _infos(self, cost, nearest, requested, arrived) -> dict[str, np.ndarray]:

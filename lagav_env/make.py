@@ -45,7 +45,8 @@ def parallel_env(
 
 def batched_env(scenario: str | Scenario = "circle", num_envs: int = 1, **kwargs: Any) -> SwarmBatch:
     """``num_envs`` swarms of :func:`parallel_env`'s environment stepped together, arrays in and out
-    (:class:`lagav_env.batch.SwarmBatch`; the keywords of :func:`parallel_env` but the shield's)."""
+    (:class:`lagav_env.batch.SwarmBatch`; the keywords of :func:`parallel_env`, the shield's too,
+    but sensing faults in ``shield_options``)."""
     return SwarmBatch(scenario, num_envs, **kwargs)
 
 

@@ -1,6 +1,9 @@
-"""The batched core: swarm b is the PettingZoo env seeded with seed + b, step for step, bit for bit."""
+"""The batched core: swarm b is the PettingZoo env seeded with seed + b, step for step, bit for bit,
+without a shield and under each one."""
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import pytest
@@ -8,6 +11,7 @@ import pytest
 import lagav_env
 from lagav_env.batch import INFO_KEYS, SwarmBatch
 from lagav_env.scenarios import PRESETS
+from lagav_env.shield import CertificateWarning
 
 CASES = {
     "circle": {"N": 6},
@@ -20,6 +24,20 @@ CASES = {
         "terminate_on_collision": True,
         "reward_weights": {"time": 1.0},
     },
+    "setpoint shield": {"N": 6, "shield": "setpoint", "max_cycles": 9},
+    "tank shield, the training task": {
+        "N": 8,
+        "jitter": 1.0,
+        "mass": 1.0,
+        "mu": 500.0,
+        "kappa": 2.0,
+        "shield": "tank",
+        "max_cycles": 9,
+    },
+    "additive shield, noisy": {"scenario": "random", "N": 7, "shield": "additive", "obs_noise": 0.1},
+    "cbf shield": {"scenario": "crossing", "N": 4, "shield": "cbf", "shield_options": {"cbf_gamma": 0.01}},
+    "setpoint shield, uncertified paper12": {"scenario": "paper12", "shield": "setpoint", "max_cycles": 4},
+    "tank shield, sized by hand": {"N": 5, "shield": "tank", "shield_options": {"tank_size": 0.05}},
 }
 
 
@@ -27,11 +45,24 @@ def agent_rows(mapping, agents):
     return np.stack([np.asarray(mapping[a]) for a in agents])
 
 
+def assert_same_infos(infos, env_infos, b, agents):
+    """Swarm b's info arrays are the env's per-agent infos: the same keys, the same values."""
+    assert set(infos) - {"final_obs", "_final_obs"} == set(env_infos[agents[0]])
+    for key in env_infos[agents[0]]:
+        np.testing.assert_array_equal(infos[key][b], [env_infos[a][key] for a in agents], err_msg=key)
+
+
 @pytest.mark.parametrize("case", CASES)
 def test_each_swarm_is_the_pettingzoo_env_of_its_seed(case):
     options = dict(CASES[case])
     scenario = options.pop("scenario", "circle")
     B, seed = 3, 11
+    with warnings.catch_warnings():  # the uncertified case warns in both shells
+        warnings.simplefilter("ignore", CertificateWarning)
+        run_side_by_side(scenario, options, B, seed)
+
+
+def run_side_by_side(scenario, options, B, seed):
     core = SwarmBatch(scenario, num_envs=B, **options)
     envs = [lagav_env.parallel_env(scenario, **options) for _ in range(B)]
     agents = envs[0].possible_agents
@@ -39,8 +70,7 @@ def test_each_swarm_is_the_pettingzoo_env_of_its_seed(case):
     for b, env in enumerate(envs):
         env_obs, env_infos = env.reset(seed=seed + b)
         np.testing.assert_array_equal(obs[b], agent_rows(env_obs, agents))
-        for key in INFO_KEYS:
-            np.testing.assert_array_equal(infos[key][b], [env_infos[a][key] for a in agents])
+        assert_same_infos(infos, env_infos, b, agents)
     rng = np.random.default_rng(0)
     low, high = core.action_space(agents[0]).low, core.action_space(agents[0]).high
     ended = 0
@@ -56,14 +86,17 @@ def test_each_swarm_is_the_pettingzoo_env_of_its_seed(case):
             np.testing.assert_array_equal(rewards[b], [env_rewards[a] for a in agents])
             np.testing.assert_array_equal(terms[b], [env_terms[a] for a in agents])
             np.testing.assert_array_equal(truncs[b], [env_truncs[a] for a in agents])
-            for key in INFO_KEYS:
-                np.testing.assert_array_equal(infos[key][b], [env_infos[a][key] for a in agents])
+            assert_same_infos(infos, env_infos, b, agents)
             assert infos["_final_obs"][b] == (not env.agents)
             if not env.agents:  # the core restarted swarm b from its own generator, as reset() does
                 ended += 1
                 np.testing.assert_array_equal(obs[b], agent_rows(env.reset()[0], agents))
     if "max_cycles" in options or options.get("terminate_on_collision"):
         assert ended > 0, "the case was meant to cover the automatic reset"
+    if "shield" in options:
+        for b, env in enumerate(envs):
+            assert core.certified[b] == env.certified
+            assert type(core.certificate(b)) is type(env.certificate)
 
 
 @pytest.mark.parametrize("preset", sorted(PRESETS))
@@ -96,6 +129,19 @@ def test_seeds_reproduce_and_continue():
         (lambda: SwarmBatch("nowhere"), "unknown scenario"),
         (lambda: SwarmBatch("circle", num_envs=2).reset(seed=[1]), "sequence of 2"),
         (lambda: SwarmBatch("circle").reset(seed=-1), "seed must"),
+        (lambda: SwarmBatch("circle", shield="magic"), "unknown shield mode"),
+        (lambda: SwarmBatch("circle", shield="tank", action_mode="newton"), "action_mode='unit'"),
+        (lambda: SwarmBatch("circle", shield="tank", shield_options={"cbf_gamma": 1.0}), "'cbf' shield only"),
+        (lambda: SwarmBatch("circle", shield="additive", strict=True), "no certificate"),
+        (lambda: SwarmBatch("circle", strict=True), "need a shield mode"),
+        (
+            lambda: SwarmBatch("circle", shield="tank", shield_options={"sensing": {"noise": 0.1}}),
+            "perfectly",
+        ),
+        (
+            lambda: SwarmBatch("paper12", shield="setpoint", strict=True).reset(seed=0),
+            "swarm 0: the certificate",
+        ),
     ],
 )
 def test_bad_construction_and_seeds_are_refused(build, message):
