@@ -49,20 +49,33 @@ def make_central_env(env_cfg: Mapping[str, Any]) -> gymnasium.Env:
 
 
 def make_batch(env_cfg: Mapping[str, Any], n_envs: int) -> SwarmBatch:
-    """The batched core of ``n_envs`` unshielded swarms of ``[env]``; bad overrides: :class:`ConfigError`."""
+    """The batched core of ``n_envs`` swarms of ``[env]``, shielded as it says; bad overrides or
+    shield options raise :class:`ConfigError`."""
+    shielded = env_cfg["shield"] != "none"
+    shield = (
+        {
+            "shield": env_cfg["shield"],
+            "strict": env_cfg["shield_strict"],
+            "shield_options": env_cfg["shield_options"],
+        }
+        if shielded
+        else {}
+    )
     try:
-        return SwarmBatch(env_cfg["scenario"], n_envs, **env_cfg["overrides"])
+        return SwarmBatch(env_cfg["scenario"], n_envs, **shield, **env_cfg["overrides"])
     except ValueError as err:
-        raise ConfigError(f"env.scenario / env.overrides: {err}") from None
+        where = "env.scenario / env.overrides" + (" / env.shield_options" if shielded else "")
+        raise ConfigError(f"{where}: {err}") from None
 
 
 def make_vec_env(env_cfg: Mapping[str, Any], n_envs: int) -> VecEnv:
     """``n_envs`` swarms as one SB3 VecEnv: one slot per agent (parallel view) or per swarm (centralized).
 
-    The parallel view runs on the batched core (:class:`BatchVecEnv`) without a shield, and on
-    copies of the shielded PettingZoo env (:class:`ParallelVecEnv`) with one: the shields run on the
-    PettingZoo env only. Both give the same slots, seeds and episodes."""
-    if env_cfg["view"] == "parallel" and env_cfg["shield"] == "none":
+    The parallel view runs on the batched core (:class:`BatchVecEnv`), shielded or not, and on
+    copies of the shielded PettingZoo env (:class:`ParallelVecEnv`) when the shield's pair terms
+    read through sensing faults, which only the PettingZoo shield simulates. Both give the same
+    slots, seeds and episodes."""
+    if env_cfg["view"] == "parallel" and not env_cfg["shield_options"].get("sensing"):
         return BatchVecEnv(make_batch(env_cfg, n_envs))
     if env_cfg["view"] == "parallel":
         return ParallelVecEnv([lambda: make_parallel_env(env_cfg)] * n_envs)

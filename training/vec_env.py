@@ -1,6 +1,6 @@
 """Stable-Baselines3 ``VecEnv`` s with one slot per agent (parameter sharing): :class:`BatchVecEnv` over
-the batched core (:class:`lagav_env.batch.SwarmBatch`, the default for unshielded training), and
-:class:`ParallelVecEnv` over copies of a PettingZoo ``ParallelEnv`` (the shields).
+the batched core (:class:`lagav_env.batch.SwarmBatch`, the default for training, shielded or not),
+and :class:`ParallelVecEnv` over copies of a PettingZoo ``ParallelEnv`` (shields with sensing faults).
 
 Why our own adapter and not SuperSuit's ``pettingzoo_env_to_vec_env_v1`` +
 ``concat_vec_envs_v1(..., base_class="stable_baselines3")``: with the versions this project
@@ -30,7 +30,10 @@ from pettingzoo import ParallelEnv
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from lagav_env.batch import INFO_KEYS, SwarmBatch
+from lagav_env.batch import SwarmBatch
+
+#: The keys of the core's infos that describe the automatic reset, not an agent.
+AUTORESET_KEYS = ("final_obs", "_final_obs")
 
 
 class ParallelVecEnv(VecEnv):
@@ -188,5 +191,6 @@ class BatchVecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
     def _slot_infos(self, infos: dict[str, np.ndarray]) -> list[dict[str, Any]]:
-        columns = [infos[key].reshape(-1).tolist() for key in INFO_KEYS]
-        return [dict(zip(INFO_KEYS, values, strict=True)) for values in zip(*columns, strict=True)]
+        keys = [key for key in infos if key not in AUTORESET_KEYS]  # the core's and its shield's
+        columns = [infos[key].reshape(-1).tolist() for key in keys]
+        return [dict(zip(keys, values, strict=True)) for values in zip(*columns, strict=True)]

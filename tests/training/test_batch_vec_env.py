@@ -12,8 +12,13 @@ from lagav_env.batch import SwarmBatch
 from lagav_env.training.vec_env import BatchVecEnv, ParallelVecEnv
 
 
-def test_batch_slots_equal_the_copies_slots_through_episode_ends():
-    options = {"N": 4, "max_cycles": 5}
+@pytest.mark.parametrize(
+    "shield",
+    [{}, {"shield": "tank", "mu": 500.0, "kappa": 2.0, "mass": 1.0}, {"shield": "setpoint"}],
+    ids=["none", "tank", "setpoint"],
+)
+def test_batch_slots_equal_the_copies_slots_through_episode_ends(shield):
+    options = {"N": 4, "max_cycles": 5, **shield}
     batch = BatchVecEnv(SwarmBatch("circle", num_envs=2, **options))
     copies = ParallelVecEnv([lambda: lagav_env.parallel_env("circle", **options)] * 2)
     batch.seed(3)

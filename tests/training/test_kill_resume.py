@@ -200,12 +200,14 @@ def test_resume_ignores_what_a_kill_during_a_write_leaves(tmp_path, reference):
     assert json.loads((stale / "state.json").read_text())["timesteps"] == 2 * EVERY  # rewritten whole
 
 
-def test_the_batched_core_resumes_mid_episode_bit_for_bit(tmp_path):
-    """Unshielded, the run steps the batched core (BatchVecEnv): its swarms, pickled mid-episode
-    in the checkpoint, go on as if never stopped (4 rollouts, no evaluation: the short version)."""
+def test_the_pettingzoo_copies_resume_mid_episode_bit_for_bit(tmp_path):
+    """With sensing faults the shield runs on PettingZoo env copies (ParallelVecEnv), not the batched
+    core: they too, pickled mid-episode in the checkpoint, go on as if never stopped (4 rollouts, no
+    evaluation: the short version)."""
     total = 2 * EVERY
     cfg = config()
-    for assignment in ("env.shield=none", f"run.total_timesteps={total}", f"run.eval_every={2 * total}"):
+    sets = ("env.shield_options.sensing={noise = 0.001}", "env.shield_options.robust=true")
+    for assignment in (*sets, f"run.total_timesteps={total}", f"run.eval_every={2 * total}"):
         cfg = apply_set(cfg, assignment)
     reference = tmp_path / "reference"
     train(cfg, reference, quiet=True)
