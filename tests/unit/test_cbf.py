@@ -188,6 +188,28 @@ def test_a_feasible_point_of_the_sphere_without_kkt_multipliers_is_passed_over()
     np.testing.assert_allclose(x, [math.sqrt(1 - 0.88**2), 0.88], atol=1e-12)
 
 
+@pytest.mark.parametrize(
+    ("y", "rows", "c", "optimum"),
+    [  # the lens of the next test (its vertex), and a 3-D corner whose vertex needs three rows
+        ([5.0, 0.0], [[math.cos(0.2), math.sin(0.2)], [math.cos(0.2), -math.sin(0.2)]], [0.5, 0.5],
+         [0.5 / math.cos(0.2), 0.0]),
+        ([3.0, 2.0, 1.0], np.eye(3), [0.3, 0.3, 0.3], [0.3, 0.3, 0.3]),
+    ],
+    ids=["2-D", "3-D"],
+)  # fmt: skip
+def test_only_the_kept_rows_are_read(y, rows, c, optimum):
+    """A row with c >= 1 is dropped, so ``keep`` lists fewer rows than ``G`` has: the entries of
+    the scratch beyond the kept ones (here a sentinel no row has) must never be read."""
+    n = len(y)
+    G = np.vstack([rows, np.eye(n)[:1]])
+    c = np.array([*c, 5.0])  # a last row that the ball implies
+    keep, sub, work = qp_scratch(len(c))
+    keep[:], sub[:] = 2**40, 2**40
+    x = np.empty(n)
+    assert project_ball_halfspaces(np.array(y), G, c, len(c), x, keep, sub, work, QP_TOL) == PROJECTED
+    np.testing.assert_allclose(x, optimum, atol=1e-12)
+
+
 def test_a_two_dimensional_lens_has_its_vertex_as_optimum():
     # two half-planes whose intersection with the ball is a thin lens; y far beyond its vertex
     a = 0.2
