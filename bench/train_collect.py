@@ -2,10 +2,12 @@
 
     python bench/train_collect.py                                  # circle8_tank, 3 repeats of 4 rollouts
     python bench/train_collect.py --config training/configs/circle8_setpoint.toml --rollouts 2
+    python bench/train_collect.py --set run.n_envs=16 --set ppo.n_steps=64    # more copies, same rollout
 
 Both rows run the config's own training loop, as ``lagav train`` builds it (the config's
 ``[env]``, ``[ppo]`` and ``[run]``: its copies, ``VecMonitor``, ``VecNormalize``, torch threads,
-PPO's updates), for ``--rollouts`` rollouts of ``n_steps`` per copy, and differ only in the VecEnv:
+PPO's updates; ``--set section.key=value`` as ``lagav train`` takes it), for ``--rollouts``
+rollouts of ``n_steps`` per copy, and differ only in the VecEnv:
 
 * ``batched core``: :class:`lagav_env.training.vec_env.BatchVecEnv` over one
   :class:`lagav_env.batch.SwarmBatch` of the copies (shield included), what ``lagav train`` uses;
@@ -14,10 +16,10 @@ PPO's updates), for ``--rollouts`` rollouts of ``n_steps`` per copy, and differ 
   shields. The two give the same slots bit for bit (``tests/training/test_batch_vec_env.py``).
 
 Each row reports agent-steps/s while collecting (the time between a rollout's start and its end,
-policy inference included: SB3's ``collect_rollouts``) and overall (PPO's updates included). The
-repeats alternate the rows (repeat 1 of both, then repeat 2, ...); the table gives medians and
-the ratio of medians to the PettingZoo copies. The issue's target, collection at least 3x, is
-reported, never asserted.
+policy inference included: SB3's ``collect_rollouts``) and overall (PPO's updates included).
+After an untimed warm-up of each row, the repeats alternate the rows (repeat 1 of both, then
+repeat 2, ...); the table gives medians and the ratio of medians to the PettingZoo copies. The
+target, collection at least 3x the copies, is reported, never asserted.
 """
 
 from __future__ import annotations
@@ -29,13 +31,12 @@ from pathlib import Path
 
 import torch
 from _report import publish, target_line, versions
-from stable_baselines3 import PPO
-from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env import VecMonitor
 
 from lagav_env.training.callbacks import ThroughputCallback
-from lagav_env.training.config import load, resolve
+from lagav_env.training.config import apply_set, load, resolve
 from lagav_env.training.envs import make_batch, make_parallel_env
-from lagav_env.training.train import ppo_kwargs
+from lagav_env.training.train import new_model
 from lagav_env.training.vec_env import BatchVecEnv, ParallelVecEnv
 
 ROWS = {
@@ -51,18 +52,10 @@ def measure(cfg: dict, make, rollouts: int) -> tuple[float, float]:
     torch.set_num_threads(run["torch_threads"])
     base = make(cfg["env"], run["n_envs"])
     slots = base.num_envs // run["n_envs"]
-    venv = VecMonitor(base)
-    if run["normalize_obs"] or run["normalize_reward"]:
-        venv = VecNormalize(
-            venv,
-            norm_obs=run["normalize_obs"],
-            norm_reward=run["normalize_reward"],
-            gamma=cfg["ppo"]["gamma"],
-        )
-    model = PPO("MlpPolicy", venv, seed=run["seed"], device="cpu", **ppo_kwargs(cfg["ppo"]))
+    model = new_model(VecMonitor(base), cfg)
     throughput = ThroughputCallback(run["n_envs"])
     model.learn(total_timesteps=rollouts * model.n_steps * base.num_envs, callback=throughput)
-    venv.close()
+    model.get_env().close()
     summary = throughput.summary()
     return summary["collect_env_steps_per_s"] * slots, summary["env_steps_per_s"] * slots
 
@@ -72,9 +65,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, default=Path("training/configs/circle8_tank.toml"))
     parser.add_argument("--rollouts", type=int, default=4, help="rollouts per measurement")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     parser.add_argument("--out", type=Path, default=Path("out/train_collect.md"))
     args = parser.parse_args(argv)
-    cfg = resolve(load(args.config))
+    config = load(args.config)
+    for assignment in args.set:
+        config = apply_set(config, assignment)
+    cfg = resolve(config)
+    for make in ROWS.values():  # warm-up, not timed: numba's caches, torch's first calls
+        measure(cfg, make, 1)
     results: dict[str, list[tuple[float, float]]] = {name: [] for name in ROWS}
     for repeat in range(args.repeats):
         for name, make in ROWS.items():
@@ -84,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     collect = {name: [r[0] for r in runs] for name, runs in results.items()}
     env = cfg["env"]
     lines = [
-        f"PPO collection, {args.config} (shield {env['shield']}, {cfg['run']['n_envs']} copies, "
+        f"PPO collection, {' '.join([str(args.config), *args.set])} (shield {env['shield']}, "
+        f"{cfg['run']['n_envs']} copies, "
         f"n_steps {cfg['ppo']['n_steps']}), {args.rollouts} rollouts x {args.repeats} repeats, medians",
         "",
         "| VecEnv | collect agent-steps/s | x copies | overall agent-steps/s (updates included) | x copies |",

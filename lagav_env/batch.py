@@ -52,6 +52,7 @@ from lagav_env.shield_modes import SHIELD_MODES
 from lagav_env.shielding import (
     CertificateWarning,
     ShieldConfig,
+    checked_options,
     clip_into,
     extra_observation,
     kernel_inputs,
@@ -312,7 +313,7 @@ class SwarmBatch:
                 "the shield defines its own actions in [-1, 1]^n; use action_mode='unit', not "
                 f"{spec.action_mode!r}"
             )
-        config = shield_config(self.params, spec.method, mode, strict, **(options or {}))
+        config = shield_config(self.params, spec.method, mode, strict, **checked_options(options or {}))
         if not is_perfect(config.sensor):
             raise ValueError(
                 "the batched core's shields read their neighbours perfectly; run sensing faults on the "

@@ -107,6 +107,7 @@ from lagav_env.shielding import (
     SENSING_KEYS,
     CertificateWarning,
     ConditionalGuarantee,
+    checked_options,
     clip_into,
     extra_observation,
     kernel_inputs,
@@ -138,19 +139,8 @@ __all__ = [
 class ShieldedEnv(BaseParallelWrapper):
     """A :class:`~lagav_env.env.LagavParallelEnv` whose actions pass through a shield (see module)."""
 
-    def __init__(
-        self,
-        env: LagavParallelEnv,
-        mode: str,
-        strict: bool = False,
-        waypoint_range: float | None = None,
-        tank_size: float | np.ndarray | None = None,
-        margin: float = DEFAULT_MARGIN,
-        refill: float = DEFAULT_REFILL,
-        cbf_gamma: float | None = None,
-        sensing: Mapping | None = None,
-        robust: bool | None = None,
-    ):
+    def __init__(self, env: LagavParallelEnv, mode: str, strict: bool = False, **options: Any):
+        """``options``: those of :func:`shield` (:func:`lagav_env.shielding.shield_config` checks them)."""
         if not isinstance(env, LagavParallelEnv):
             raise TypeError(
                 f"shield() wraps a lagav_env.LagavParallelEnv itself (not another wrapper), got "
@@ -162,10 +152,7 @@ class ShieldedEnv(BaseParallelWrapper):
                 f"not {env.action_mode!r}"
             )
         params = env.scenario.params
-        config = shield_config(
-            params, env.method, mode, strict, waypoint_range=waypoint_range, tank_size=tank_size,
-            margin=margin, refill=refill, cbf_gamma=cbf_gamma, sensing=sensing, robust=robust,
-        )  # fmt: skip
+        config = shield_config(params, env.method, mode, strict, **checked_options(options))
         super().__init__(env)
         #: The checked options and what follows from them (:class:`lagav_env.shielding.ShieldConfig`).
         self.config = config
@@ -340,8 +327,4 @@ def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **op
     (setpoint, tank: certify with the robust margin for those bounds over the episode's horizon,
     :mod:`lagav_env.robust`; without it imperfect sensing is never certified).
     """
-    allowed = {"waypoint_range", "tank_size", "margin", "refill", "cbf_gamma", "sensing", "robust"}
-    unknown = sorted(set(options) - allowed)
-    if unknown:
-        raise ValueError(f"unknown shield option(s) {unknown}; allowed: {sorted(allowed)}")
     return ShieldedEnv(env, mode, strict, **options)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -127,6 +128,18 @@ class ShieldConfig:
     @property
     def mode(self) -> str:
         return self.spec.name
+
+
+#: The options of :func:`lagav_env.shield` (:func:`shield_config`'s keywords), each mode's or shared.
+SHIELD_OPTIONS = ("waypoint_range", "tank_size", "margin", "refill", "cbf_gamma", "sensing", "robust")
+
+
+def checked_options(options: Mapping[str, Any]) -> dict[str, Any]:
+    """``options`` as a dict, or ``ValueError`` naming the keys that are not :data:`SHIELD_OPTIONS`."""
+    unknown = sorted(set(options) - set(SHIELD_OPTIONS), key=str)
+    if unknown:
+        raise ValueError(f"unknown shield option(s) {unknown}; allowed: {sorted(SHIELD_OPTIONS)}")
+    return dict(options)
 
 
 def shield_config(

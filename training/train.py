@@ -105,6 +105,20 @@ def ppo_kwargs(ppo: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
+def new_model(venv: VecEnv, cfg: Mapping[str, Any]) -> PPO:
+    """A new PPO model of the resolved config ``cfg`` on ``venv``, wrapped in ``VecNormalize`` first
+    when ``[run]`` normalises observations or rewards."""
+    run = cfg["run"]
+    if run["normalize_obs"] or run["normalize_reward"]:
+        venv = VecNormalize(
+            venv,
+            norm_obs=run["normalize_obs"],
+            norm_reward=run["normalize_reward"],
+            gamma=cfg["ppo"]["gamma"],
+        )
+    return PPO("MlpPolicy", venv, seed=run["seed"], device="cpu", **ppo_kwargs(cfg["ppo"]))
+
+
 def _check_out(out: Path, cfg: dict, resume: bool) -> Path | None:
     """The checkpoint to resume from (None: start afresh); refuses to mix two runs in one folder."""
     saved = out / CONFIG_FILE
@@ -209,14 +223,7 @@ def train(
         model = PPO.load(checkpoint / MODEL_FILE, env=venv, device="cpu", force_reset=False, seed=None)
         model.seed = run["seed"]
     else:
-        if normalize:
-            venv = VecNormalize(
-                venv,
-                norm_obs=run["normalize_obs"],
-                norm_reward=run["normalize_reward"],
-                gamma=cfg["ppo"]["gamma"],
-            )
-        model = PPO("MlpPolicy", venv, seed=run["seed"], device="cpu", **ppo_kwargs(cfg["ppo"]))
+        model = new_model(venv, cfg)
     model.lagav_spec = spec
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
     normalizer = model.get_vec_normalize_env()
