@@ -174,6 +174,18 @@ def test_dependent_rows_met_before_the_optimum_are_skipped():
     np.testing.assert_allclose(x, [0.5, 0.5], atol=1e-12)
 
 
+def test_a_dependent_triple_met_before_the_optimum_is_skipped():
+    """Row 2 is ``0.5 g_0 + 2 g_1`` (normalised): the first triple tried, (0, 1, 2), has a singular
+    Gram matrix. Solved regardless, it gives a point that passes the feasibility and multiplier
+    tests but is not the optimum (found by a search over such instances)."""
+    g0, g1 = np.array([-0.3, 0.5, -1.0]), np.array([0.8, -0.7, -0.8])
+    G = np.array([g0, g1, 0.5 * g0 + 2.0 * g1, [-0.6, -0.3, -0.9]])
+    G /= np.linalg.norm(G, axis=1, keepdims=True)
+    y, c = np.array([0.1, 0.2, -6.2]), np.array([0.49, 0.49, 0.14, 0.51])
+    assert check_against_grid(y, G, c) == PROJECTED
+    np.testing.assert_allclose(solve(y, G, c)[1], [-0.32187802, 0.05898743, -0.44115889], atol=1e-8)
+
+
 def test_a_row_violated_by_less_than_the_tolerance_leaves_a_feasible_point():
     status, x = solve([0.3, 0.4], [[1.0, 0.0]], [-1.0 - 0.2 * QP_TOL])  # just past tangent
     assert status == PROJECTED and np.allclose(x, [-1.0, 0.0], atol=1e-9)
