@@ -54,6 +54,7 @@ from lagav_env.shielding import (
     ShieldConfig,
     checked_options,
     clip_into,
+    clipped_message,
     extra_observation,
     kernel_inputs,
     lost_certificate,
@@ -108,18 +109,18 @@ class SwarmBatch:
         self.N, self.n, self.K = N, n, K = params.N, params.n, params.neighbor_slots
         self.mu = params.column("mu")
         #: The shield's checked options (:class:`lagav_env.shielding.ShieldConfig`), or None.
-        self.shield = self._shield_config(shield, strict, shield_options, spec)
+        self.shielding = self._check_shield(shield, strict, shield_options, spec)
         #: The shield mode (None: the plain environment, as the PettingZoo env's ``shield_mode``).
         self.shield_mode = shield
-        self._cfg = kernel_config(params, spec.method, MODE_FORCE) if shield is None else self.shield.cfg
+        self._cfg = kernel_config(params, spec.method, MODE_FORCE) if shield is None else self.shielding.cfg
         self.force_scale = self.mu if spec.action_mode == "unit" else np.ones(N)
         self._base_layout = base = base_layout(n, K)
         bounds = {"neighbors_pos": (-params.R, params.R), "neighbors_mask": (0.0, 1.0)}
         if shield is None:
             self.layout: ObservationLayout = base
         else:
-            self.layout = ObservationLayout(base.fields + self.shield.extra_fields)
-            bounds = observation_bounds(self.shield, bounds, params)
+            self.layout = ObservationLayout(base.fields + self.shielding.extra_fields)
+            bounds = observation_bounds(self.shielding, bounds, params)
         #: The observation bounds by field (as the PettingZoo env's ``observation_bounds``).
         self.observation_bounds = bounds
         self._obs_low, self._obs_high = self.layout.bounds(bounds)
@@ -180,10 +181,12 @@ class SwarmBatch:
             avoidance_sum(self.q[b], R, h, r, np.empty((self.N, self.n)), nearest[b], close[b])
         zero = np.zeros((self.num_envs, self.N))
         infos = self._infos(close, nearest, zero, self._reached)
-        if self.shield is not None:
+        if self.shielding is not None:
             window, w0 = np.zeros((self.num_envs, self.N, WINDOW_COLUMNS)), np.zeros(self.num_envs)
             infos.update(
-                shield_infos(self.shield, window, self.certified, self._infeasible_total, w0, w0, self.store)
+                shield_infos(
+                    self.shielding, window, self.certified, self._infeasible_total, w0, w0, self.store
+                )
             )
         return obs, infos
 
@@ -192,11 +195,10 @@ class SwarmBatch:
         if not self._started:
             raise RuntimeError("step() called before reset(); call reset() first")
         a = self._check_actions(actions)
-        goal, u = self._zeros, None
-        if self.shield is None:
-            u = a * self.force_scale[:, None]
+        if self.shielding is None:
+            goal, u = self._zeros, a * self.force_scale[:, None]
         else:
-            inputs = kernel_inputs(self.shield, self.q, a)
+            inputs = kernel_inputs(self.shielding, self.q, a)
             goal, u = inputs.get("goal", self._zeros), inputs.get("u_ext", self._zeros)
         window = self.window
         window[:] = self._window0
@@ -228,7 +230,7 @@ class SwarmBatch:
         truncate = (self.num_steps >= self.max_cycles) & ~done
         obs = self._observe()
         infos = self._infos(cost, window[..., NEAREST].copy(), requested, arrived)
-        if self.shield is not None:
+        if self.shielding is not None:
             infos.update(self._shield_step(window))
         terminations = np.repeat(done[:, None], self.N, axis=1)
         truncations = np.repeat(truncate[:, None], self.N, axis=1)
@@ -295,10 +297,10 @@ class SwarmBatch:
         self._moving[b] = scenario.moving_goals
         self._goal_dist[b] = np.linalg.norm(self.goals[b] - self.q[b], axis=-1)
         self._reached[b] = self._goal_dist[b] <= self._episode.arrival_tolerance
-        if self.shield is not None:
+        if self.shielding is not None:
             self._certify(b, scenario)
 
-    def _shield_config(self, mode, strict, options, spec) -> ShieldConfig | None:
+    def _check_shield(self, mode, strict, options, spec) -> ShieldConfig | None:
         """The shield's checked options (as :func:`lagav_env.parallel_env` checks them), or None."""
         if mode is None:
             if strict or options:
@@ -323,9 +325,11 @@ class SwarmBatch:
 
     def _certify(self, b: int, scenario: Scenario) -> None:
         """Swarm b's certificate for its new episode (the tank mode fills its tanks first)."""
-        reserve = robust_reserve(self.shield, self.params, self.dt / self.substeps, self.max_cycles * self.dt)
+        reserve = robust_reserve(
+            self.shielding, self.params, self.dt / self.substeps, self.max_cycles * self.dt
+        )
         certificate, problems = start_certificate(
-            self.shield, scenario, self.q[b], self.v[b], self.store[b], self.store_cap[b], reserve
+            self.shielding, scenario, self.q[b], self.v[b], self.store[b], self.store_cap[b], reserve
         )
         self._certificates[b] = certificate
         self.certified[b] = certificate is not None and certificate.collision_free
@@ -343,14 +347,14 @@ class SwarmBatch:
                 self._report_uncertified(b, why)
         self._infeasible_total += window[..., CBF_INFEASIBLE].astype(np.int64)
         return shield_infos(
-            self.shield, window, self.certified, self._infeasible_total, diag[:, MAX_EXCESS], diag[:, MAX_DV],
-            self.store,
+            self.shielding, window, self.certified, self._infeasible_total, diag[:, MAX_EXCESS],
+            diag[:, MAX_DV], self.store,
         )  # fmt: skip
 
     def _report_uncertified(self, b: int, why: str) -> None:
         """``strict``: raise; otherwise warn once for the batch (``infos["certified"]`` tells)."""
         message = f"{self.shield_mode} shield, swarm {b}: {why}; the episode runs without a proof"
-        if self.shield.strict:
+        if self.shielding.strict:
             raise ValueError(message)
         if not self._warned:
             warnings.warn(
@@ -399,22 +403,18 @@ class SwarmBatch:
             for k, b in enumerate(range(self.num_envs) if swarms is None else swarms):
                 parts = offset[k], v[k], rel_pos[k], rel_vel[k], mask[k]
                 out[k] = observations(self._base_layout, *parts, self._rngs[b], R, noise, dropout)
-        if self.shield is None or not self.shield.extra_fields:
+        if self.shielding is None or not self.shielding.extra_fields:
             return out
-        extra = extra_observation(self.shield, q, self.qo[rows], self.store[rows], self.store_cap[rows])
+        extra = extra_observation(self.shielding, q, self.qo[rows], self.store[rows], self.store_cap[rows])
         out = np.concatenate([out, extra.astype(np.float32)], axis=-1)
-        if self.shield.spec.certified:  # only these bound the speeds
+        if self.shielding.spec.certified:  # only these bound the speeds
             fast = np.abs(v).max(initial=0.0) > self.observation_bounds["velocity"][1]
             if fast or noise > 0:
                 field = clip_into(out, self._obs_low, self._obs_high, self.layout)
                 if field is not None and not self._warned_clip:
                     self._warned_clip = True
                     warnings.warn(
-                        f"observation field {field!r} left its bounds {self.observation_bounds[field]} (a "
-                        "speed above Prop. 4.4's eta, from an uncertified start); clipped into the "
-                        "observation space (warned once)",
-                        CertificateWarning,
-                        stacklevel=3,
+                        clipped_message(field, self.observation_bounds), CertificateWarning, stacklevel=3
                     )
         return out
 

@@ -109,6 +109,7 @@ from lagav_env.shielding import (
     ConditionalGuarantee,
     checked_options,
     clip_into,
+    clipped_message,
     extra_observation,
     kernel_inputs,
     lost_certificate,
@@ -304,13 +305,7 @@ class ShieldedEnv(BaseParallelWrapper):
         uncertified) gets an observation outside the space. Warns once."""
         if not self._warned_clip:
             self._warned_clip = True
-            warnings.warn(
-                f"observation field {field!r} left its bounds {self.observation_bounds[field]} (a speed "
-                "above Prop. 4.4's eta, from an uncertified start); clipped into the observation space "
-                "(warned once)",
-                CertificateWarning,
-                stacklevel=4,
-            )
+            warnings.warn(clipped_message(field, self.observation_bounds), CertificateWarning, stacklevel=4)
 
 
 def shield(env: LagavParallelEnv, mode: str = "tank", strict: bool = False, **options: Any) -> ShieldedEnv:

@@ -370,3 +370,12 @@ def clip_into(obs: np.ndarray, low: np.ndarray, high: np.ndarray, layout: Observ
     first = np.argwhere(outside)[0][-1]
     np.clip(obs, low, high, out=obs)
     return next(name for name, s in layout.slices().items() if s.start <= first < s.stop)
+
+
+def clipped_message(field: str, bounds: Mapping) -> str:
+    """The warning for an observation clipped into its space: only a start that Prop. 4.4 does not
+    cover (a speed above eta, reported uncertified at its reset) leaves the bounds."""
+    return (
+        f"observation field {field!r} left its bounds {bounds[field]} (a speed above Prop. 4.4's eta, "
+        "from an uncertified start); clipped into the observation space (warned once)"
+    )
