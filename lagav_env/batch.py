@@ -73,6 +73,7 @@ from lagav_env.state import (
     MAX_RATIO,
     MODE_FORCE,
     NEAREST,
+    W_START,
     WINDOW_COLUMNS,
     Diagnostics,
     kernel_config,
@@ -157,6 +158,7 @@ class SwarmBatch:
         self._moving = np.zeros(B, dtype=bool)
         self._certificates: list = [None] * B
         self.certified = np.zeros(B, dtype=bool)
+        self._barrier = np.full(B, np.inf)  # each certified swarm's W barrier (R + h)/2 - r
         self._infeasible_total = np.zeros((B, N), dtype=np.int64)
         self._warned = self._warned_clip = False
         self._started = False
@@ -333,6 +335,7 @@ class SwarmBatch:
         )
         self._certificates[b] = certificate
         self.certified[b] = certificate is not None and certificate.collision_free
+        self._barrier[b] = certificate.sharp.rhs if self.certified[b] else np.inf
         self._infeasible_total[b] = 0
         for why in problems:
             self._report_uncertified(b, why)
@@ -340,11 +343,10 @@ class SwarmBatch:
     def _shield_step(self, window: np.ndarray) -> dict[str, np.ndarray]:
         """The shield's per-step work after the kernel: the certificates' check, and its infos."""
         diag = self.diag
-        for b in np.flatnonzero(self.certified):
-            why = lost_certificate(self._certificates[b], diag[b], float(self.t[b]))
-            if why is not None:
-                self.certified[b] = False  # the discrete increase of W used up the margin
-                self._report_uncertified(b, why)
+        reached = self.certified & (diag[:, W_START] + diag[:, MAX_EXCESS] >= self._barrier)
+        for b in np.flatnonzero(reached):  # the discrete increase of W used up the margin
+            self.certified[b] = False
+            self._report_uncertified(b, lost_certificate(self._certificates[b], diag[b], float(self.t[b])))
         self._infeasible_total += window[..., CBF_INFEASIBLE].astype(np.int64)
         return shield_infos(
             self.shielding, window, self.certified, self._infeasible_total, diag[:, MAX_EXCESS],
