@@ -95,7 +95,8 @@ class LagavParallelEnv(ParallelEnv):
     ## Info
 
     ``cost``; ``min_distance``, the smallest distance to any other agent over the states of
-    every kernel step of this environment step, its end included (not just at its end);
+    every kernel step of this environment step, its end included (not just at its end; a distance
+    of ``max(R, r)`` or more, where no pair term acts, is taken at the step's end only);
     ``arrived`` (now within ``arrival_tolerance`` of the goal); ``control_ratio`` (the force's
     norm before the actuator limit, in units of mu, the largest over the kernel steps: here the
     action's norm, under a shield the force it applied) and ``saturated`` (``control_ratio > 1``);

@@ -23,8 +23,9 @@ class Trajectory:
     implicit objective term); ``V`` (T,) is eq. (18), ``bank`` (T, N) the banks of the banked
     set-point rule (zero under eq. (6)) and ``W`` (T,) ``= V + sum_i bank_i``, the energy that never
     rises in continuous time and that the certificate bounds. ``interval_min_distance`` (T - 1,) and
-    ``interval_max_ratio`` (T - 1, N) are the smallest pair distance and the largest
-    ``||u_i|| / mu_i`` over *every step* between consecutive samples. ``diagnostics`` holds the
+    ``interval_max_ratio`` (T - 1, N) are the smallest pair distance (below ``max(R, r)``) and the
+    largest ``||u_i|| / mu_i`` over *every step* between consecutive samples (a smallest distance of
+    ``max(R, r)`` or more is the one at the interval's end). ``diagnostics`` holds the
     whole-run extremes.
     """
 

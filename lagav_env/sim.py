@@ -32,7 +32,8 @@ State per agent: position ``q``, velocity ``v = q'`` and set-point ``q^o``, arra
      step only by the discrete error of the pair terms, what the cap discards and the unrefunded
      share: docs/design.md#bank-discrete.
 
-Diagnostics accumulate over every step: the smallest pair distance and its time, the largest
+Diagnostics accumulate over every step: the smallest pair distance and its time (every step's
+below ``max(R, r)``, where the pair terms act; farther ones at the state each call ends in), the largest
 ``||u_i|| / mu_i`` per agent (before the limit), the number of saturated steps, the steps in
 deadlock escape, and the largest one-step increase of the energy (``V`` of eq. (18), plus the banks
 under the banked rule: the discretisation error indicator, since in continuous time it never rises).
@@ -244,7 +245,9 @@ def advance(
     energy above it: what a certificate's margin must cover); ``counts`` (N, 2) adds saturated
     steps and deadlock-escape steps; ``window`` (N, 6) keeps, per agent, over the states the call
     moves through (every step's end, ``t0 < t <= t0 + n dt``), its smallest distance to another
-    agent (``NEAREST``) and the most agents inside its avoidance region at once (``MAX_CLOSE``),
+    agent (``NEAREST``; distances of ``max(R, r)`` and more only at the state the call ends in, as
+    in ``MIN_DIST``: :func:`lagav_env.control.law.avoidance_sum` without ``far``) and the most
+    agents inside its avoidance region at once (``MAX_CLOSE``),
     and over its steps its largest ``||u_i|| / mu_i`` before the actuator limit (``MAX_RATIO``),
     whether the shield overrode the policy (``SHIELD_ACTIVE``: the tank scaled a non-zero ``u^L``
     back, the additive filter's avoidance term acted or its clip bound, the CBF-QP moved ``u^L``
@@ -283,7 +286,8 @@ def advance(
         if sensor.delay > 0:
             record(q, v, qh, vh, tick)
         if law:
-            _note_energy(control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close) + store.sum(), t, dt, diag)
+            V = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, False)
+            _note_energy(V + store.sum(), t, dt, diag)
             if faulty:  # the avoidance term from the readings: u = u^o + u^a~ - kappa q'
                 perceived_avoidance(q, v, qh, vh, tick, sensor, cfg.R, cfg.h, ua)
                 for i in range(N):
@@ -291,7 +295,7 @@ def advance(
                         ua[i, k] *= -ag.mubar[i]
                         u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * v[i, k]
         else:
-            pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)
+            pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, False)
             if shielded_force:
                 _note_energy(_swarm_energy(q, v, store, ag, pair_sum), t, dt, diag)
                 if faulty:

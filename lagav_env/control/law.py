@@ -23,22 +23,25 @@ from lagav_env.vehicles import kinetic_energy
 
 
 @njit(cache=True)
-def avoidance_sum(q, R, h, r, grad_sum, nearest, close):
+def avoidance_sum(q, R, h, r, grad_sum, nearest, close, far=True):
     """``grad_sum[i] = sum_j dV^a_ij/dq_i`` (eq. 9 without ``-mubar``) over all pairs within R.
 
-    Also fills ``nearest[i]``, the distance from agent i to its nearest other agent (at any
-    distance; ``inf`` alone), and ``close[i]``, how many others are within ``r`` of it (inside its
-    avoidance region). Returns the sum of ``V^a`` over pairs (each pair once). Takes the cell list
-    or the all-pairs loop by swarm size (:mod:`lagav_env.neighbors`); both give the same bits.
+    Also fills ``nearest[i]``, the distance from agent i to its nearest other agent, and
+    ``close[i]``, how many others are within ``r`` of it (inside its avoidance region). With
+    ``far``, ``nearest`` is exact at any distance (``inf`` alone); without, it is exact below
+    ``max(R, r)`` and ``inf`` from there on, where no pair term acts: the kernel's inner steps take
+    it so (a far nearest costs a widening search on the cell list), and the state each call ends in
+    with ``far``. Returns the sum of ``V^a`` over pairs (each pair once). Takes the cell list or the
+    all-pairs loop by swarm size (:mod:`lagav_env.neighbors`); both give the same bits.
     """
     grid = grid_for(q, max(R, r))
     if grid[1] > 0.0:
-        return avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid)
-    return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close)
+        return avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, far)
+    return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far)
 
 
 @njit(cache=True)
-def avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close):
+def avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far=True):
     """:func:`avoidance_sum` by the all-pairs loop: pairs ``i < j`` in lexicographic order."""
     N = q.shape[0]
     grad_sum[:] = 0.0
@@ -55,15 +58,20 @@ def avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close):
                 close[j] += 1
             if d < R:
                 pair_sum += _add_pair(q, i, j, d, R, h, grad_sum)
+    if not far:
+        reach = max(R, r)
+        for i in range(N):
+            if nearest[i] >= reach:
+                nearest[i] = math.inf
     return pair_sum
 
 
 @njit(cache=True)
-def avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid):
+def avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, far=True):
     """:func:`avoidance_sum` over the cell list ``grid`` (:func:`lagav_env.neighbors.build_grid` of
     radius ``>= max(R, r)``): the pairs within R are summed in the all-pairs loop's order, so the
-    results are bitwise those of :func:`avoidance_sum_pairs`; ``nearest`` is exact at any distance
-    (:func:`lagav_env.neighbors.ring_nearest`)."""
+    results are bitwise those of :func:`avoidance_sum_pairs`; with ``far``, a nearest distance beyond
+    the block of cells comes from :func:`lagav_env.neighbors.ring_nearest`."""
     N = q.shape[0]
     grad_sum[:] = 0.0
     cand = np.empty(N, dtype=np.int64)
@@ -83,7 +91,10 @@ def avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid):
             if j > i and d < R:
                 later[m] = j
                 m += 1
-        nearest[i] = best if best <= reach else ring_nearest(q, i, grid, best, cand)
+        if far:
+            nearest[i] = best if best <= reach else ring_nearest(q, i, grid, best, cand)
+        else:
+            nearest[i] = best if best < max(R, r) else math.inf
         sort_ascending(later, m)
         for a in range(m):
             j = later[a]
@@ -104,14 +115,15 @@ def _add_pair(q, i, j, d, R, h, grad_sum):
 
 
 @njit(cache=True)
-def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close):
-    """Eqs. (3), (4), (9) at one state; fills ``uo``, ``ua``, ``u`` (N, n), ``nearest``, ``close`` (N,).
+def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, far=True):
+    """Eqs. (3), (4), (9) at one state; fills ``uo``, ``ua``, ``u`` (N, n), ``nearest``, ``close`` (N,)
+    (``nearest`` beyond ``max(R, r)`` only with ``far``, see :func:`avoidance_sum`).
 
     ``ag`` is a :class:`lagav_env.params.KernelAgents` and ``cfg`` a
     :class:`lagav_env.state.KernelConfig` (radii ``R, h, r``). Returns ``V`` of eq. (18).
     """
     N, n = q.shape
-    V = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close)
+    V = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, far)
     for i in range(N):
         d = 0.0
         for k in range(n):

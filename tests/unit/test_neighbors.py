@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import lagav_env
 from lagav_env.control.law import avoidance_sum, avoidance_sum_cells, avoidance_sum_pairs
 from lagav_env.neighbors import build_grid, empty_grid, within
 from lagav_env.sensing import sense_neighbors, sense_neighbors_on
+from lagav_env.sim import run_steps
+from lagav_env.state import MODE_FORCE, NEAREST, Diagnostics, SwarmState, kernel_config
 
 R, H, RMIN = 6.0, 4.0, 2.0
 
@@ -46,29 +50,31 @@ def _dist(q):
     return d
 
 
-def _avoidance(fn, q, *grid):
+def _avoidance(fn, q, *grid, far=True):
     N, n = q.shape
     grad, nearest, close = np.full((N, n), np.nan), np.full(N, np.nan), np.full(N, -1, dtype=np.int64)
-    pair_sum = fn(q, R, H, RMIN, grad, nearest, close, *grid)
+    pair_sum = fn(q, R, H, RMIN, grad, nearest, close, *grid, far)
     return pair_sum, grad, nearest, close
 
 
 @settings(max_examples=60, deadline=None)
-@given(**swarms)
-def test_avoidance_cells_equal_all_pairs_bitwise(seed, N, n, layout):
-    """Pair sum, forces, nearest (at any distance) and close counts: identical bits on both paths."""
+@given(**swarms, far=st.booleans())
+def test_avoidance_cells_equal_all_pairs_bitwise(seed, N, n, layout, far):
+    """Pair sum, forces, nearest and close counts: identical bits on both paths; nearest exact at any
+    distance with ``far``, and without it exact below R and inf from R on."""
     q = _swarm(seed, N, n, layout)
-    ref = _avoidance(avoidance_sum_pairs, q)
-    got = _avoidance(avoidance_sum_cells, q, build_grid(q, R))
+    ref = _avoidance(avoidance_sum_pairs, q, far=far)
+    got = _avoidance(avoidance_sum_cells, q, build_grid(q, R), far=far)
     assert got[0] == ref[0]
     for a, b in zip(got[1:], ref[1:], strict=True):
         np.testing.assert_array_equal(a, b)
-    d = _dist(q)
-    np.testing.assert_array_equal(ref[2], d.min(axis=1))  # nearest is exact, also beyond R
-    np.testing.assert_array_equal(ref[3], (d <= RMIN).sum(axis=1))
-    dispatched = _avoidance(avoidance_sum, q)
+    d = _dist(q).min(axis=1)
+    np.testing.assert_array_equal(ref[2], d if far else np.where(d < R, d, np.inf))
+    np.testing.assert_array_equal(ref[3], (_dist(q) <= RMIN).sum(axis=1))
+    dispatched = _avoidance(avoidance_sum, q, far=far)
     assert dispatched[0] == ref[0]
     np.testing.assert_array_equal(dispatched[1], ref[1])
+    np.testing.assert_array_equal(dispatched[2], ref[2])
 
 
 @settings(max_examples=60, deadline=None)
@@ -112,6 +118,30 @@ def test_within_lists_the_neighbours_ascending(seed, N, n, layout):
     for i in range(N):
         m = within(q, i, R, grid, out)
         np.testing.assert_array_equal(out[:m], np.flatnonzero(d[i] < R))
+
+
+@pytest.mark.parametrize("N", [12, 200])  # the all-pairs loop and the cell list
+def test_a_calls_nearest_is_every_steps_below_R_and_the_end_states_beyond(N):
+    """The kernel's per-agent ``NEAREST`` over a call of 10 steps: the least distance below
+    ``max(R, r)`` over the states the call moves through, and at least the end state's at any range."""
+    rng = np.random.default_rng(N)
+    params = lagav_env.parallel_env("random", N=N).scenario.params
+    side = 1.6 * params.R * np.sqrt(N)
+    q0 = rng.uniform(-side / 2, side / 2, (N, 2))
+    state = SwarmState(q0.copy(), rng.normal(0.0, 2.0, (N, 2)), q0.copy(), 0.0)
+    cfg, dt, force = kernel_config(params, mode=MODE_FORCE), 0.01, rng.normal(0.0, 5.0, (N, 2))
+    expected = np.full(N, np.inf)
+    walk = state.copy()
+    for step in range(10):
+        run_steps(params, walk, dt, 1, Diagnostics(N), cfg, u_ext=force)
+        d = _dist(walk.q).min(axis=1)
+        expected = np.minimum(expected, d if step == 9 else np.where(d < max(params.R, params.r), d, np.inf))
+    diagnostics = Diagnostics(N)
+    run_steps(params, state, dt, 10, diagnostics, cfg, u_ext=force)
+    np.testing.assert_array_equal(state.q, walk.q)
+    np.testing.assert_array_equal(diagnostics.window[:, NEAREST], expected)
+    assert diagnostics.min_pair_distance == expected.min()
+    assert np.isfinite(expected).all() and (expected >= params.R).any()  # both kinds of agent occur
 
 
 def test_nearest_beyond_R_through_rings_and_edges():
