@@ -230,7 +230,7 @@ class ShieldedEnv(BaseParallelWrapper):
         self.certificate, problems = start_certificate(
             self.config, env.scenario, state.q, state.v, state.store, state.store_cap, reserve, premises
         )
-        if self.shield_mode == "tank":
+        if self.store == "tank":
             self.tank_cap = state.store_cap.copy()
         self._infeasible_total[:] = 0
         self.certified = self.certificate is not None and self.certificate.collision_free
