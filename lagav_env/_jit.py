@@ -24,3 +24,8 @@ njit_leaf = njit(cache=True, _nrt=False)
 #: (circle N = 8, the SB3 VecEnv's step against PettingZoo copies): threads for every batch ran 2
 #: swarms at 0.13x the copies; with this threshold, 2 swarms at 1.9x, 16 at 4.8x, 64 at 7.6x.
 PARALLEL_MIN_SWARMS = 64
+
+#: One swarm of at least this many agents (on the cell list) spreads its pair terms and its agents'
+#: steps over numba's threads when it is stepped alone (:func:`lagav_env.sim.agent_threads`): two
+#: parallel regions per kernel step, against about 2 us per agent on one thread.
+PARALLEL_MIN_AGENTS = 500

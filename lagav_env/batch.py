@@ -64,7 +64,7 @@ from lagav_env.shielding import (
     shield_infos,
     start_certificate,
 )
-from lagav_env.sim import advance_batch
+from lagav_env.sim import advance_batch, agent_threads
 from lagav_env.state import (
     CBF_INFEASIBLE,
     MAX_CLOSE,
@@ -208,7 +208,7 @@ class SwarmBatch:
         advance_batch(
             self.q, self.v, self.qo, self.store, goal, self._zeros, u, self.t, dt, self.substeps,
             self.params.kernel, self._cfg, self.store_cap, self.diag, self.counts, window, PERFECT,
-            self.qh, self.vh, self.clock,
+            self.qh, self.vh, self.clock, agent_threads(self.N, self.n),
         )  # fmt: skip
         if not (np.isfinite(self.q).all() and np.isfinite(self.v).all()):
             b = int(np.argwhere(~(np.isfinite(self.q) & np.isfinite(self.v)))[0, 0])

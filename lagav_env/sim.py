@@ -45,9 +45,9 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
-from lagav_env._jit import PARALLEL_MIN_SWARMS, njit_leaf
+from lagav_env._jit import PARALLEL_MIN_AGENTS, PARALLEL_MIN_SWARMS, njit_leaf
 from lagav_env.control.cbf import INFEASIBLE, cbf_forces_sensed, qp_scratch
 from lagav_env.control.faults import PERFECT, Sensor, is_perfect, perceived_avoidance, record
 from lagav_env.control.law import avoidance_sum, control_law
@@ -60,6 +60,7 @@ from lagav_env.control.setpoint import (
     near_deadlock,
     setpoint_step,
 )
+from lagav_env.neighbors import use_cells
 from lagav_env.params import SwarmParams
 from lagav_env.state import (
     CBF_INFEASIBLE,
@@ -208,7 +209,7 @@ def _note_energy(W, t, dt, diag):
 @njit(cache=True)
 def advance(
     q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window,
-    sensor, qh, vh, clock,
+    sensor, qh, vh, clock, threads=1,
 ):  # fmt: skip
     """Advance one swarm ``n_steps`` steps in place (see module docstring).
 
@@ -237,6 +238,9 @@ def advance(
 
     Sensing: ``clock`` (1,) counts the run's kernel steps (the generator's step coordinate) and
     ``qh``, ``vh`` (delay + 1, N, n) are the history rings of a delayed sensor (unused without delay).
+
+    ``threads > 1`` spreads the pair terms and the agents' steps over that many threads (never from
+    inside a parallel region: :func:`agent_threads`); the results are the same bits.
 
     Accumulators, updated in place: ``diag`` (7,) for the whole run, slots ``MIN_DIST, MIN_DIST_T``
     (smallest pair distance and its time), ``V_LAST`` (the energy at the start of the last step,
@@ -286,7 +290,7 @@ def advance(
         if sensor.delay > 0:
             record(q, v, qh, vh, tick)
         if law:
-            V = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, False)
+            V = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, False, threads)
             _note_energy(V + store.sum(), t, dt, diag)
             if faulty:  # the avoidance term from the readings: u = u^o + u^a~ - kappa q'
                 perceived_avoidance(q, v, qh, vh, tick, sensor, cfg.R, cfg.h, ua)
@@ -295,7 +299,7 @@ def advance(
                         ua[i, k] *= -ag.mubar[i]
                         u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * v[i, k]
         else:
-            pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, False)
+            pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, False, threads)
             if shielded_force:
                 _note_energy(_swarm_energy(q, v, store, ag, pair_sum), t, dt, diag)
                 if faulty:
@@ -309,37 +313,24 @@ def advance(
         if step > 0:  # the call's first state closed the previous call (or is the run's start)
             _note_distances(nearest, close, t, diag, window)
         tau = t + dt - t0
-        for i in range(N):
-            speed_sq = 0.0
-            for k in range(n):
-                speed_sq += v[i, k] ** 2
-                w.old[k] = v[i, k]
-            escape = False
-            s = 1.0
-            if law:
-                escape = _law_force(q, v, qo, uo, ua, u, i, speed_sq, ag, cfg, dt, w)
-            elif shielded_force:
-                s = _shielded_force(q, v, ua, u_ext, store, i, ag, cfg, dt, window, w)
-            elif cbf:
-                _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w)
-            else:
-                for k in range(n):
-                    w.force[k] = u_ext[i, k]
-            ratio = _actuate(q, v, ua, i, mode, ag, dt, counts, window, w)
-            if mode == MODE_TANK:
-                _pay_from_tank(v, store, store_cap, i, s, ratio, ag, cfg, dt, w)
-            elif law:
-                _progress_setpoint(
-                    q, v, qo, ua, store, store_cap, own, goal, goal_vel, tau, i, escape, speed_sq, ratio,
-                    ag, cfg, dt, counts, window, w,
-                )  # fmt: skip
+        if threads > 1:
+            _step_agents_threaded(
+                threads, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau, u_cbf,
+                qp_status, ag, cfg, dt, counts, window,
+            )  # fmt: skip
+        else:
+            _step_agents(
+                0, N, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau, u_cbf,
+                qp_status, ag, cfg, dt, counts, window, w,
+            )  # fmt: skip
         t = t0 + (step + 1) * dt
     # the state the call ends in: its distances, and its energy for the excess (V_LAST is left to
     # the next call's first step, which evaluates the same state)
     if law:
-        W = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close) + store.sum()
+        W = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, True, threads) + store.sum()
     else:
-        W = _swarm_energy(q, v, store, ag, avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close))
+        pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, True, threads)
+        W = _swarm_energy(q, v, store, ag, pair_sum)
     if law or shielded_force:
         diag[MAX_EXCESS] = max(diag[MAX_EXCESS], W - diag[W_START])
         if W - diag[V_LAST] > diag[MAX_DV]:  # the call's last step (the next call sees it again)
@@ -364,6 +355,59 @@ def scratch_for(n):
         np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
         np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((2, n)),
     )  # fmt: skip
+
+
+@njit(cache=True)
+def _step_agents(
+    lo, hi, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau, u_cbf, qp_status, ag,
+    cfg, dt, counts, window, w,
+):  # fmt: skip
+    """One step of agents ``lo <= i < hi`` (:func:`advance`, after the pair terms): each agent's
+    force by ``cfg.mode``, the actuator limit and eq. (1), then its tank or its set-point. Agent i
+    reads and writes only row i of the arrays (the pair terms ``ua`` and the CBF-QP's forces were
+    computed before any agent moved), so any split of the agents gives the same bits."""
+    n = q.shape[1]
+    mode = cfg.mode
+    law = mode == MODE_LAW
+    for i in range(lo, hi):
+        speed_sq = 0.0
+        for k in range(n):
+            speed_sq += v[i, k] ** 2
+            w.old[k] = v[i, k]
+        escape = False
+        s = 1.0
+        if law:
+            escape = _law_force(q, v, qo, uo, ua, u, i, speed_sq, ag, cfg, dt, w)
+        elif mode == MODE_TANK or mode == MODE_ADDITIVE:
+            s = _shielded_force(q, v, ua, u_ext, store, i, ag, cfg, dt, window, w)
+        elif mode == MODE_CBF:
+            _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w)
+        else:
+            for k in range(n):
+                w.force[k] = u_ext[i, k]
+        ratio = _actuate(q, v, ua, i, mode, ag, dt, counts, window, w)
+        if mode == MODE_TANK:
+            _pay_from_tank(v, store, store_cap, i, s, ratio, ag, cfg, dt, w)
+        elif law:
+            _progress_setpoint(
+                q, v, qo, ua, store, store_cap, own, goal, goal_vel, tau, i, escape, speed_sq, ratio, ag,
+                cfg, dt, counts, window, w,
+            )  # fmt: skip
+
+
+@njit(cache=True, parallel=True)
+def _step_agents_threaded(
+    threads, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau, u_cbf, qp_status, ag,
+    cfg, dt, counts, window,
+):  # fmt: skip
+    """:func:`_step_agents` of the whole swarm in ``threads`` runs of consecutive agents, one per
+    thread, each with its own :data:`Scratch`."""
+    N, n = q.shape
+    for c in prange(threads):
+        _step_agents(
+            c * N // threads, (c + 1) * N // threads, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal,
+            goal_vel, tau, u_cbf, qp_status, ag, cfg, dt, counts, window, scratch_for(n),
+        )  # fmt: skip
 
 
 @njit_leaf
@@ -553,20 +597,30 @@ def _note_distances(nearest, close, t, diag, window):
         window[i, MAX_CLOSE] = max(window[i, MAX_CLOSE], close[i])
 
 
+def agent_threads(N: int, n: int) -> int:
+    """Threads for the agents of one swarm of ``N`` agents in ``n`` dimensions (the ``threads`` of
+    :func:`advance`): numba's from :data:`~lagav_env._jit.PARALLEL_MIN_AGENTS` agents on the cell
+    list, else 1."""
+    if N >= PARALLEL_MIN_AGENTS and use_cells(N, n):
+        return get_num_threads()
+    return 1
+
+
 @njit(cache=True, parallel=True)
 def advance_batch(
     q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window,
-    sensor, qh, vh, clock,
+    sensor, qh, vh, clock, threads=1,
 ):  # fmt: skip
     """:func:`advance` over a batch of B swarms of the same agents: every array gains a leading axis
     B, ``t0`` too (B,); ``ag``, ``cfg``, ``sensor`` are shared. The swarms are independent, so the
     result is :func:`advance` of each, bit for bit. From :data:`PARALLEL_MIN_SWARMS` swarms on they
-    are spread over numba's threads; fewer take one thread (see that constant)."""
+    are spread over numba's threads; fewer are stepped one after the other, each swarm's agents on
+    ``threads`` threads (:func:`agent_threads`)."""
     if q.shape[0] < PARALLEL_MIN_SWARMS:
         for b in range(q.shape[0]):
             advance(
                 q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0[b], dt, n_steps, ag, cfg,
-                store_cap[b], diag[b], counts[b], window[b], sensor, qh[b], vh[b], clock[b],
+                store_cap[b], diag[b], counts[b], window[b], sensor, qh[b], vh[b], clock[b], threads,
             )  # fmt: skip
         return
     for b in prange(q.shape[0]):
@@ -620,5 +674,6 @@ def run_steps(
         zeros if u_ext is None else u_ext,
         state.t, dt, n_steps, params.kernel, cfg, state.store_cap,
         diagnostics.diag, diagnostics.counts, diagnostics.window, sensor, state.qh, state.vh, state.clock,
+        agent_threads(*state.q.shape),
     )  # fmt: skip
     state.t += n_steps * dt

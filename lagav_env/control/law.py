@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from lagav_env.control.avoidance import avoidance_scale, avoidance_value
 from lagav_env.control.objective import objective_scale, objective_value
@@ -23,7 +23,7 @@ from lagav_env.vehicles import kinetic_energy
 
 
 @njit(cache=True)
-def avoidance_sum(q, R, h, r, grad_sum, nearest, close, far=True):
+def avoidance_sum(q, R, h, r, grad_sum, nearest, close, far=True, threads=1):
     """``grad_sum[i] = sum_j dV^a_ij/dq_i`` (eq. 9 without ``-mubar``) over all pairs within R.
 
     Also fills ``nearest[i]``, the distance from agent i to its nearest other agent, and
@@ -31,11 +31,15 @@ def avoidance_sum(q, R, h, r, grad_sum, nearest, close, far=True):
     ``far``, ``nearest`` is exact at any distance (``inf`` alone); without, it is exact below
     ``max(R, r)`` and ``inf`` from there on, where no pair term acts: the kernel's inner steps take
     it so (a far nearest costs a widening search on the cell list), and the state each call ends in
-    with ``far``. Returns the sum of ``V^a`` over pairs (each pair once). Takes the cell list or the
-    all-pairs loop by swarm size (:mod:`lagav_env.neighbors`); both give the same bits.
+    with ``far``. Returns the sum of ``V^a`` over pairs (each pair once), added row by row:
+    ``sum_i (sum_{j > i} V^a_ij)``, both sums in ascending order. Takes the cell list or the
+    all-pairs loop by swarm size (:mod:`lagav_env.neighbors`), on the cell list spread over
+    ``threads`` threads when ``threads > 1``; every path gives the same bits.
     """
     grid = grid_for(q, max(R, r))
     if grid[1] > 0.0:
+        if threads > 1:
+            return avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far, threads)
         return avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, far)
     return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far)
 
@@ -49,6 +53,7 @@ def avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far=True):
     close[:] = 0
     pair_sum = 0.0
     for i in range(N):
+        row = 0.0
         for j in range(i + 1, N):
             d = distance(q, i, j)
             nearest[i] = min(nearest[i], d)
@@ -57,7 +62,8 @@ def avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far=True):
                 close[i] += 1
                 close[j] += 1
             if d < R:
-                pair_sum += _add_pair(q, i, j, d, R, h, grad_sum)
+                row += _add_pair(q, i, j, d, R, h, grad_sum)
+        pair_sum += row
     if not far:
         reach = max(R, r)
         for i in range(N):
@@ -70,36 +76,81 @@ def avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far=True):
 def avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, far=True):
     """:func:`avoidance_sum` over the cell list ``grid`` (:func:`lagav_env.neighbors.build_grid` of
     radius ``>= max(R, r)``): the pairs within R are summed in the all-pairs loop's order, so the
-    results are bitwise those of :func:`avoidance_sum_pairs`; with ``far``, a nearest distance beyond
-    the block of cells comes from :func:`lagav_env.neighbors.ring_nearest`."""
+    results are bitwise those of :func:`avoidance_sum_pairs`."""
     N = q.shape[0]
     grad_sum[:] = 0.0
     cand = np.empty(N, dtype=np.int64)
     later = np.empty(N, dtype=np.int64)
-    reach = grid[1]
     pair_sum = 0.0
     for i in range(N):
-        best = math.inf
-        close[i] = 0
-        m = 0
-        for a in range(gather(grid, i, 1, False, cand)):
-            j = cand[a]
-            d = distance(q, i, j)
-            best = min(best, d)
-            if d <= r:
-                close[i] += 1
-            if j > i and d < R:
-                later[m] = j
-                m += 1
-        if far:
-            nearest[i] = best if best <= reach else ring_nearest(q, i, grid, best, cand)
-        else:
-            nearest[i] = best if best < max(R, r) else math.inf
-        sort_ascending(later, m)
+        m, nearest_i, close_i = _scan_block(q, i, R, r, grid, far, cand, later, True)
+        nearest[i] = nearest_i
+        close[i] = close_i
+        row = 0.0
         for a in range(m):
             j = later[a]
-            pair_sum += _add_pair(q, i, j, distance(q, i, j), R, h, grad_sum)
+            row += _add_pair(q, i, j, distance(q, i, j), R, h, grad_sum)
+        pair_sum += row
     return pair_sum
+
+
+@njit(cache=True, parallel=True)
+def avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far, threads):
+    """:func:`avoidance_sum_cells` with the agents split into ``threads`` runs of consecutive
+    indices, one per thread. Each agent sums its own gradient over all its neighbours in ascending
+    order (the order in which :func:`avoidance_sum_pairs` adds to it: ``q_j - q_i = -(q_i - q_j)``
+    exactly) and its row of the pair sum; the rows are added in order afterwards. Same bits, and
+    each pair's eq. (11) factor is computed twice, once by each agent."""
+    N, n = q.shape
+    rows = np.empty(N)
+    for c in prange(threads):
+        cand = np.empty(N, dtype=np.int64)
+        found = np.empty(N, dtype=np.int64)
+        for i in range(c * N // threads, (c + 1) * N // threads):
+            m, nearest_i, close_i = _scan_block(q, i, R, r, grid, far, cand, found, False)
+            nearest[i] = nearest_i
+            close[i] = close_i
+            for k in range(n):
+                grad_sum[i, k] = 0.0
+            row = 0.0
+            for a in range(m):
+                j = found[a]
+                d = distance(q, i, j)
+                scale = avoidance_scale(d, R, h)  # eq. (11)
+                for k in range(n):
+                    grad_sum[i, k] += scale * (q[i, k] - q[j, k])
+                if j > i:
+                    row += avoidance_value(d, R, h)
+            rows[i] = row
+    pair_sum = 0.0
+    for i in range(N):
+        pair_sum += rows[i]
+    return pair_sum
+
+
+@njit(cache=True)
+def _scan_block(q, i, R, r, grid, far, cand, found, later_only):
+    """Agent i's pass over its ``3^n`` block of cells: writes into ``found`` the agents within R
+    (only those after i if ``later_only``), ascending; returns ``(how many, nearest, close)`` as
+    :func:`avoidance_sum` defines them (``cand``: scratch (N,))."""
+    best = math.inf
+    close = 0
+    m = 0
+    for a in range(gather(grid, i, 1, False, cand)):
+        j = cand[a]
+        d = distance(q, i, j)
+        best = min(best, d)
+        if d <= r:
+            close += 1
+        if d < R and (j > i or not later_only):
+            found[m] = j
+            m += 1
+    if far:
+        nearest = best if best <= grid[1] else ring_nearest(q, i, grid, best, cand)
+    else:
+        nearest = best if best < max(R, r) else math.inf
+    sort_ascending(found, m)
+    return m, nearest, close
 
 
 @njit(cache=True)
@@ -115,15 +166,16 @@ def _add_pair(q, i, j, d, R, h, grad_sum):
 
 
 @njit(cache=True)
-def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, far=True):
+def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, far=True, threads=1):
     """Eqs. (3), (4), (9) at one state; fills ``uo``, ``ua``, ``u`` (N, n), ``nearest``, ``close`` (N,)
-    (``nearest`` beyond ``max(R, r)`` only with ``far``, see :func:`avoidance_sum`).
+    (``nearest`` beyond ``max(R, r)`` only with ``far``; the pair terms on ``threads`` threads: see
+    :func:`avoidance_sum`).
 
     ``ag`` is a :class:`lagav_env.params.KernelAgents` and ``cfg`` a
     :class:`lagav_env.state.KernelConfig` (radii ``R, h, r``). Returns ``V`` of eq. (18).
     """
     N, n = q.shape
-    V = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, far)
+    V = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, far, threads)
     for i in range(N):
         d = 0.0
         for k in range(n):
