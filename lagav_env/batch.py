@@ -153,6 +153,9 @@ class SwarmBatch:
         self._goal_dist = np.zeros((B, N))
         self._reached = np.zeros((B, N), dtype=bool)
         self._in_range = np.zeros((B, N), dtype=np.int64)
+        # the sensed slots of every swarm, rewritten by each observation of them all: fresh arrays of
+        # this size each step cost page faults, several times the sensing itself at N = 5,000
+        self._slots = np.empty((B, N, K, n)), np.empty((B, N, K, n)), np.empty((B, N, K))
         self._zeros = np.zeros((B, N, n))
         self._final_obs = np.zeros((B, N, self.layout.size), dtype=np.float32)
         self._moving = np.zeros(B, dtype=bool)
@@ -393,10 +396,14 @@ class SwarmBatch:
         q, v = self.q[rows], self.v[rows]
         offset = self.goals[rows] - q
         m, N, K, n = q.shape[0], self.N, self.K, self.n
-        rel_pos, rel_vel, mask = np.empty((m, N, K, n)), np.empty((m, N, K, n)), np.empty((m, N, K))
-        in_range = np.empty((m, N), dtype=np.int64)
-        sense_swarms(q, v, self.params.R, rel_pos, rel_vel, mask, in_range)
-        self._in_range[rows] = in_range
+        if swarms is None:
+            rel_pos, rel_vel, mask = self._slots
+            sense_swarms(q, v, self.params.R, rel_pos, rel_vel, mask, self._in_range)
+        else:
+            rel_pos, rel_vel, mask = np.empty((m, N, K, n)), np.empty((m, N, K, n)), np.empty((m, N, K))
+            in_range = np.empty((m, N), dtype=np.int64)
+            sense_swarms(q, v, self.params.R, rel_pos, rel_vel, mask, in_range)
+            self._in_range[rows] = in_range
         R, noise, dropout = self.params.R, self._episode.obs_noise, self._episode.obs_dropout
         if noise == 0 and dropout == 0:  # nothing drawn: one call for them all
             out = observations(self._base_layout, offset, v, rel_pos, rel_vel, mask, None, R, 0.0, 0.0)
