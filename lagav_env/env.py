@@ -155,6 +155,11 @@ class LagavParallelEnv(ParallelEnv):
         params = self.scenario.params
         self._cfg = kernel_config(params, self.method, MODE_FORCE)
         self.N, self.n, self.K = params.N, params.n, params.neighbor_slots
+        self._slots = (
+            np.empty((self.N, self.K, self.n)),
+            np.empty((self.N, self.K, self.n)),
+            np.empty((self.N, self.K)),
+        )
         self.mu = params.column("mu")
         #: No shield. Per agent: newtons per unit of action, and the largest force an action can
         #: ask for (the action is the whole force; the kernel limits it to mu).
@@ -384,9 +389,7 @@ class LagavParallelEnv(ParallelEnv):
 
     def _observe(self) -> dict[str, np.ndarray]:
         q, v = self._state.q, self._state.v
-        rel_pos = np.empty((self.N, self.K, self.n))
-        rel_vel = np.empty((self.N, self.K, self.n))
-        mask = np.empty((self.N, self.K))
+        rel_pos, rel_vel, mask = self._slots  # rewritten by every observation (see SwarmBatch._slots)
         self._in_range = sense_neighbors(q, v, self.scenario.params.R, rel_pos, rel_vel, mask)
         goal_offset = self.scenario.goal(self._state.t) - q
         obs = observations(self._layout, goal_offset, v, rel_pos, rel_vel, mask, self.np_random,
