@@ -34,6 +34,7 @@ SETS = (
     "env.overrides.N=2",
     "env.overrides.max_cycles=50",  # five episodes per copy: resets inside the run
     "ppo.n_steps=32",
+    "run.n_envs=2",
     "ppo.batch_size=64",
     "ppo.n_epochs=2",
     "ppo.net_arch=[16]",
