@@ -385,7 +385,9 @@ def _step_agents(
         else:
             for k in range(n):
                 w.force[k] = u_ext[i, k]
-        ratio = _actuate(q, v, ua, i, mode, ag, dt, counts, window, w)
+        ratio = _actuate(
+            q, v, ua, i, mode, ag.mu[i], ag.kind[i], ag.vp, dt, counts, window, w.force, w.acc, w.dv, w.policy
+        )
         if mode == MODE_TANK:
             _pay_from_tank(v, store, store_cap, i, s, ratio, ag, cfg, dt, w)
         elif law:
@@ -485,29 +487,29 @@ def _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w):
 
 
 @njit_leaf
-def _actuate(q, v, ua, i, mode, ag, dt, counts, window, w):
-    """The path every mode shares: the actuator limit of eq. (2) on ``w.force`` (noted in the window
+def _actuate(q, v, ua, i, mode, mu, kind, vp, dt, counts, window, force, acc, dv, policy):
+    """The path every mode shares: the actuator limit of eq. (2) on ``force`` (noted in the window
     and counted), then eq. (1) by semi-implicit Euler. Returns ``||u_i|| / mu_i`` before the limit."""
     n = q.shape[1]
-    ratio = _norm(w.force) / ag.mu[i]
+    ratio = _norm(force) / mu
     if mode == MODE_CBF:
         ratio = min(ratio, 1.0)  # the QP keeps ||u|| <= mu: above only by rounding
     window[i, MAX_RATIO] = max(window[i, MAX_RATIO], ratio)
     if ratio > 1.0:
         for k in range(n):
-            w.force[k] /= ratio
+            force[k] /= ratio
         counts[i, 0] += 1
     if mode == MODE_ADDITIVE:
         avoid = 0.0
         for k in range(n):
-            w.dv[k] = w.force[k] - w.policy[k]
+            dv[k] = force[k] - policy[k]
             avoid += ua[i, k] ** 2
         if avoid > 0.0 or ratio > 1.0:  # the avoidance term acted or the clip bound
             window[i, SHIELD_ACTIVE] = 1.0
-        window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], _norm(w.dv) / ag.mu[i])
-    acceleration(ag.kind[i], ag.vp, q, v, i, w.force, w.acc)
+        window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], _norm(dv) / mu)
+    acceleration(kind, vp, q, v, i, force, acc)
     for k in range(n):
-        v[i, k] += dt * w.acc[k]
+        v[i, k] += dt * acc[k]
         q[i, k] += dt * v[i, k]
     return ratio
 
