@@ -59,6 +59,7 @@ from lagav_env.shielding import (
     kernel_inputs,
     lost_certificate,
     observation_bounds,
+    reached_barrier,
     robust_reserve,
     shield_config,
     shield_infos,
@@ -73,7 +74,6 @@ from lagav_env.state import (
     MAX_RATIO,
     MODE_FORCE,
     NEAREST,
-    W_START,
     WINDOW_COLUMNS,
     Diagnostics,
     kernel_config,
@@ -346,7 +346,7 @@ class SwarmBatch:
     def _shield_step(self, window: np.ndarray) -> dict[str, np.ndarray]:
         """The shield's per-step work after the kernel: the certificates' check, and its infos."""
         diag = self.diag
-        reached = self.certified & (diag[:, W_START] + diag[:, MAX_EXCESS] >= self._barrier)
+        reached = self.certified & reached_barrier(diag, self._barrier)
         for b in np.flatnonzero(reached):  # the discrete increase of W used up the margin
             self.certified[b] = False
             self._report_uncertified(b, lost_certificate(self._certificates[b], diag[b], float(self.t[b])))

@@ -300,10 +300,16 @@ def initial_barrier(q: np.ndarray, v: np.ndarray, params: SwarmParams, gamma: fl
     return float(h_min)
 
 
+def reached_barrier(diag: np.ndarray, barrier) -> np.ndarray | bool:
+    """Whether ``W(0)`` plus its discrete increase so far has reached ``barrier``, for run
+    diagnostics ``diag`` (7,) or a batch of them (B, 7) against barriers (B,)."""
+    return diag[..., W_START] + diag[..., MAX_EXCESS] >= barrier
+
+
 def lost_certificate(certificate: Certificate, diag: np.ndarray, t: float) -> str | None:
     """Why a certified episode stops being certified after a step with the run diagnostics
-    ``diag``: ``W(0)`` plus its discrete increase reached the barrier (else None)."""
-    if diag[W_START] + diag[MAX_EXCESS] < certificate.sharp.rhs:
+    ``diag``: :func:`reached_barrier` at the certificate's barrier (else None)."""
+    if not reached_barrier(diag, certificate.sharp.rhs):
         return None
     return (
         f"W(0) = {diag[W_START]:.4f} plus its discrete increase {diag[MAX_EXCESS]:.4g} reached the barrier "
