@@ -27,5 +27,7 @@ PARALLEL_MIN_SWARMS = 64
 
 #: One swarm of at least this many agents (on the cell list) spreads its pair terms and its agents'
 #: steps over numba's threads when it is stepped alone (:func:`lagav_env.sim.agent_threads`): two
-#: parallel regions per kernel step, against about 2 us per agent on one thread.
+#: parallel regions per kernel step. Measured on the idle 2-core machine (random preset, 2 threads
+#: against 1): the pair terms 0.6x at N = 100, 1.0x at 250, 1.7x at 500; the agents' steps 0.6x,
+#: 1.1x, 1.4x.
 PARALLEL_MIN_AGENTS = 500
