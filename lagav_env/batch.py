@@ -77,6 +77,7 @@ from lagav_env.state import (
     WINDOW_COLUMNS,
     Diagnostics,
     kernel_config,
+    store_fill,
 )
 
 Seed = int | Sequence[int | None] | None
@@ -208,6 +209,7 @@ class SwarmBatch:
         window = self.window
         window[:] = self._window0
         dt = self.dt / self.substeps
+        fill = store_fill(self.store, self.store_cap)
         advance_batch(
             self.q, self.v, self.qo, self.store, goal, self._zeros, u, self.t, dt, self.substeps,
             self.params.kernel, self._cfg, self.store_cap, self.diag, self.counts, window, PERFECT,
@@ -226,8 +228,9 @@ class SwarmBatch:
         newly = arrived & ~self._reached
         self._reached |= arrived
         reward = rewards(
-            self._episode.reward_weights, self.dt, self._goal_dist, dist, newly, arrived, cost, requested
-        )
+            self._episode.reward_weights, self.dt, self._goal_dist, dist, newly, arrived, cost, requested,
+            store_fill(self.store, self.store_cap) - fill,
+        )  # fmt: skip
         self._goal_dist = dist
         done = arrived.all(axis=1)
         if self._episode.terminate_on_collision:

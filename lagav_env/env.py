@@ -24,6 +24,7 @@ from lagav_env.state import (
     Diagnostics,
     SwarmState,
     kernel_config,
+    store_fill,
 )
 
 
@@ -81,10 +82,13 @@ class LagavParallelEnv(ParallelEnv):
     Per agent and step, with the weights ``reward_weights`` (defaults in
     ``lagav_env.episode.REWARD_WEIGHTS``):
     ``progress * (d_prev - d) + arrival * [first arrival this step] - collision * cost
-    - effort * (||u_i|| / mu_i)^2 * dt - time * [not within arrival_tolerance now] * dt``, where
-    ``d`` is the distance to the goal; the arrival bonus is paid once per episode and agent. The
-    time cost (default weight 0) makes the whole swarm's arrival, which ends the episode, worth
-    hurrying to and staying at: without it an agent that has been paid its bonus may drift.
+    - effort * (||u_i|| / mu_i)^2 * dt - time * [not within arrival_tolerance now] * dt
+    + store * (f - f_prev)``, where ``d`` is the distance to the goal and ``f`` the fill of the
+    agent's tank or bank under a shield that has one (0 otherwise); the arrival bonus is paid once
+    per episode and agent. The time cost (default weight 0) makes the whole swarm's arrival, which
+    ends the episode, worth hurrying to and staying at: without it an agent that has been paid its
+    bonus may drift. The store term (default weight 0) telescopes to ``store * (f_end - f_0)``: it
+    charges the energy an agent spends or gives away when it happens.
 
     ## Costs
 
@@ -249,6 +253,7 @@ class LagavParallelEnv(ParallelEnv):
     def _advance(self, cfg, **inputs: np.ndarray) -> None:
         """One environment step of the kernel in ``cfg``'s mode (``inputs``: see :func:`run_steps`)."""
         self._diag.reset_window()
+        self._fill = store_fill(self._state.store, self._state.store_cap)  # before the step
         run_steps(self.scenario.params, self._state, self.dt / self.substeps, self.substeps, self._diag,
                   cfg, **inputs)  # fmt: skip
         if not (np.all(np.isfinite(self._state.q)) and np.all(np.isfinite(self._state.v))):
@@ -264,7 +269,10 @@ class LagavParallelEnv(ParallelEnv):
         arrived = dist <= self.arrival_tolerance
         newly = arrived & ~self._reached
         self._reached |= arrived
-        reward = rewards(self.reward_weights, self.dt, self._goal_dist, dist, newly, arrived, cost, requested)
+        fill_change = store_fill(self._state.store, self._state.store_cap) - self._fill
+        reward = rewards(
+            self.reward_weights, self.dt, self._goal_dist, dist, newly, arrived, cost, requested, fill_change
+        )
         self._goal_dist = dist
         collided = bool(np.any(cost > 0))
         done = bool(np.all(arrived)) or (self.terminate_on_collision and collided)

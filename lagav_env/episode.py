@@ -19,7 +19,14 @@ from lagav_env.sensing import ObservationLayout, perturb_readings
 from lagav_env.state import DEFAULT_DT
 
 #: Default reward weights (see :func:`rewards`).
-REWARD_WEIGHTS = {"progress": 1.0, "arrival": 10.0, "collision": 10.0, "effort": 0.01, "time": 0.0}
+REWARD_WEIGHTS = {
+    "progress": 1.0,
+    "arrival": 10.0,
+    "collision": 10.0,
+    "effort": 0.01,
+    "time": 0.0,
+    "store": 0.0,
+}
 #: Actions whose largest entry exceeds this are shrunk along their direction first, so that neither
 #: ``||a||^2`` nor ``mu a`` can overflow (the norm saturation maps them to the same force anyway).
 ACTION_CAP = 1e100
@@ -159,9 +166,12 @@ def observations(
     return layout.flatten({**parts, "neighbors_mask": mask})
 
 
-def rewards(weights: Mapping[str, float], dt: float, prev_dist, dist, newly, arrived, cost, requested):
+def rewards(
+    weights: Mapping[str, float], dt: float, prev_dist, dist, newly, arrived, cost, requested, fill_change
+):
     """Per-agent reward of one environment step: ``progress (d_prev - d) + arrival [first arrival]
-    - collision cost - effort min(||u||/mu, 1)^2 dt - time [not arrived] dt``."""
+    - collision cost - effort min(||u||/mu, 1)^2 dt - time [not arrived] dt + store (f - f_prev)``,
+    ``f`` the fill of the shield's tank or bank (0 without one)."""
     effort = np.minimum(requested, 1.0) ** 2 * dt
     return (
         weights["progress"] * (prev_dist - dist)
@@ -169,4 +179,5 @@ def rewards(weights: Mapping[str, float], dt: float, prev_dist, dist, newly, arr
         - weights["collision"] * cost
         - weights["effort"] * effort
         - weights["time"] * ~arrived * dt
+        + weights["store"] * fill_change
     )

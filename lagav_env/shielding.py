@@ -34,6 +34,7 @@ from lagav_env.state import (
     W_START,
     KernelConfig,
     kernel_config,
+    store_fill,
 )
 
 #: What the ``cbf`` shield's report says first: its guarantee is conditional.
@@ -333,8 +334,7 @@ def extra_observation(
     offset ``q^o_i - q_i`` (setpoint) and the store's fill ``store / store_cap`` (0 for no store)."""
     parts = [qo - q] if config.spec.action_kind == "waypoint" else []
     if config.store:
-        fill = np.divide(store, store_cap, out=np.zeros(store.shape), where=store_cap > 0)
-        parts.append(fill[..., None])
+        parts.append(store_fill(store, store_cap)[..., None])
     return np.concatenate(parts, axis=-1)
 
 

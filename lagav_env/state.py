@@ -59,6 +59,11 @@ NEAREST, MAX_RATIO, MAX_CLOSE, SHIELD_ACTIVE, SHIELD_DELTA, CBF_INFEASIBLE = ran
 WINDOW_COLUMNS = 6
 
 
+def store_fill(store: np.ndarray, store_cap: np.ndarray) -> np.ndarray:
+    """The fill ``store / store_cap`` (...) of each agent's tank or bank, 0 where it has none (cap 0)."""
+    return np.divide(store, store_cap, out=np.zeros(np.shape(store)), where=store_cap > 0)
+
+
 @dataclass
 class SwarmState:
     """Positions ``q``, velocities ``v`` and set-points ``qo`` of a swarm, each ``(N, n)``, and

@@ -231,3 +231,39 @@ def test_time_cost_charges_agents_away_from_their_goals():
     _, rew, _, _, _ = env.step({a: np.zeros(2) for a in env.agents})
     assert rew["agent_0"] == pytest.approx(-2.0 * env.dt, abs=1e-12)
     assert rew["agent_1"] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("shield", ["tank", "setpoint", None])
+def test_store_weight_pays_the_change_of_the_fill(shield):
+    """The ``store`` term is ``store * (f - f_prev)``, f the tank or bank fill the observation
+    carries: two envs differing only in that weight differ by it on every step, from the step
+    after reset (whose fill is the full tank, not the empty one before the shield filled it); it
+    sums to ``store * (f_end - f_0)`` and is 0 without a store."""
+    options = {"N": 4, "jitter": 1.0, "mass": 1.0, "mu": 500.0, "kappa": 2.0, "max_cycles": 40}
+    envs = []
+    for weight in (0.0, 7.0):
+        env = lagav_env.parallel_env("circle", reward_weights={"store": weight}, **options)
+        envs.append(lagav_env.shield(env, mode=shield) if shield else env)
+    for env in envs:
+        obs, _ = env.reset(seed=3)
+    store = getattr(envs[1], "store", None)  # "tank" or "bank": the observation field
+
+    def fill_of(obs):
+        field = envs[1].observation_layout()[store] if store else None
+        return np.array([obs[a][field][0] if store else 0.0 for a in obs])
+
+    fills = [fill_of(obs)]
+    rng = np.random.default_rng(0)
+    total = np.zeros(4)
+    while envs[1].agents:
+        actions = {a: rng.uniform(-1, 1, 2) for a in envs[1].agents}
+        (_, base, *_), (obs, shaped, *_) = (env.step(actions) for env in envs)
+        fills.append(fill_of(obs))
+        diff = np.array([shaped[a] - base[a] for a in shaped])
+        np.testing.assert_allclose(diff, 7.0 * (fills[-1] - fills[-2]), atol=1e-5)  # float32 fills
+        total += diff
+    np.testing.assert_allclose(total, 7.0 * (fills[-1] - fills[0]), atol=1e-4)
+    if shield == "tank":
+        assert fills[0].min() > 0.99 and np.ptp(np.array(fills)) > 0.1  # started full, then spent
+    if shield is None:
+        assert not total.any()
