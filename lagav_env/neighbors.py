@@ -17,6 +17,10 @@ block of cells within Chebyshev distance ``k`` of i's cell holds every agent wit
 agent at any distance by widening the block one ring of cells at a time until the best distance
 found is within the block's reach (or the block covers the grid).
 
+Within one kernel call the pair terms run on a Verlet list (:func:`pair_list`), built on the cell
+list with a skin and kept until some agent has moved half the skin: each later step then reads
+only the listed pairs, already in ascending order, instead of ``3^n`` cells and a sort per agent.
+
 The cell list needs finite coordinates, a radius ``0 < R < inf`` and ``n <= 3``; otherwise the
 callers take the all-pairs path (:func:`build_grid` reports it).
 """
@@ -227,3 +231,74 @@ def grid_for(q, R):
     if use_cells(q.shape[0], q.shape[1]):
         return build_grid(q, R)
     return empty_grid()
+
+
+#: The pair list's skin, in units of its radius: it lists the pairs within ``(1 + SKIN) c`` of each
+#: other, so it holds every pair within ``c`` until some agent has moved ``SKIN c / 2`` from where
+#: the list was built (:func:`pair_list`).
+SKIN = 0.25
+
+
+@njit(cache=True)
+def no_pair_list():
+    """The placeholder of :func:`pair_list` for the all-pairs path (no rows)."""
+    empty = np.zeros(0, dtype=np.int64)
+    return empty, empty.copy(), empty.copy(), np.zeros((0, 3))
+
+
+@njit(cache=True)
+def pair_list(q, c):
+    """A Verlet list: each agent's neighbours within ``(1 + SKIN) c``, found on the cell list.
+
+    Returns ``(offsets, members, split, q_ref)``: agent i's neighbours are
+    ``members[offsets[i]:offsets[i + 1]]`` in ascending order, those from ``split[i]`` on have
+    larger indices than i, and ``q_ref`` is a copy of ``q``. While no agent is more than
+    ``SKIN c / 2`` from its ``q_ref`` (:func:`outgrown`), every pair within ``c`` is listed: a pair's
+    distance changes by at most the sum of its agents' displacements. :func:`no_pair_list` when
+    the swarm takes the all-pairs path or the grid cannot be built (:func:`build_grid`).
+    """
+    N = q.shape[0]
+    listed = c * (1.0 + SKIN) * (1.0 + SLACK)  # SLACK: rounding of the displacement test
+    if not use_cells(N, q.shape[1]):
+        return no_pair_list()
+    grid = build_grid(q, listed)
+    if grid[1] <= 0.0:
+        return no_pair_list()
+    cand = np.empty(N, dtype=np.int64)
+    offsets = np.zeros(N + 1, dtype=np.int64)
+    for i in range(N):
+        m = 0
+        for a in range(gather(grid, i, 1, False, cand)):
+            if distance(q, i, cand[a]) < listed:
+                m += 1
+        offsets[i + 1] = offsets[i] + m
+    members = np.empty(offsets[N], dtype=np.int64)
+    split = np.empty(N, dtype=np.int64)
+    for i in range(N):
+        row = members[offsets[i] : offsets[i + 1]]
+        m = 0
+        for a in range(gather(grid, i, 1, False, cand)):
+            if distance(q, i, cand[a]) < listed:
+                row[m] = cand[a]
+                m += 1
+        sort_ascending(row, m)
+        p = 0
+        while p < m and row[p] < i:
+            p += 1
+        split[i] = offsets[i] + p
+    return offsets, members, split, q.copy()
+
+
+@njit_leaf
+def outgrown(q, pairs, c):
+    """Whether some agent is more than ``SKIN c / 2`` from where :func:`pair_list` ``pairs`` was
+    built (then the list may miss a pair within ``c``)."""
+    q_ref = pairs[3]
+    bound = (0.5 * SKIN * c) ** 2
+    for i in range(q.shape[0]):
+        d = 0.0
+        for k in range(q.shape[1]):
+            d += (q[i, k] - q_ref[i, k]) ** 2
+        if d > bound:
+            return True
+    return False

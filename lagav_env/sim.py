@@ -50,7 +50,7 @@ from numba import get_num_threads, njit, prange
 from lagav_env._jit import PARALLEL_MIN_AGENTS, PARALLEL_MIN_SWARMS, njit_leaf
 from lagav_env.control.cbf import INFEASIBLE, cbf_forces_sensed, qp_scratch
 from lagav_env.control.faults import PERFECT, Sensor, is_perfect, perceived_avoidance, record
-from lagav_env.control.law import avoidance_sum, control_law
+from lagav_env.control.law import avoidance_sum, avoidance_sum_listed, control_law, law_from_pairs
 from lagav_env.control.objective import objective_scale, objective_value
 from lagav_env.control.setpoint import (
     bank_step,
@@ -60,7 +60,7 @@ from lagav_env.control.setpoint import (
     near_deadlock,
     setpoint_step,
 )
-from lagav_env.neighbors import use_cells
+from lagav_env.neighbors import outgrown, pair_list, use_cells
 from lagav_env.params import SwarmParams
 from lagav_env.state import (
     CBF_INFEASIBLE,
@@ -239,6 +239,9 @@ def advance(
     Sensing: ``clock`` (1,) counts the run's kernel steps (the generator's step coordinate) and
     ``qh``, ``vh`` (delay + 1, N, n) are the history rings of a delayed sensor (unused without delay).
 
+    On the cell list the steps read their pairs from a Verlet list built at the call's start and
+    rebuilt when an agent has moved half its skin (:func:`lagav_env.neighbors.pair_list`); the
+    state the call ends in is evaluated on a fresh grid (its nearest distances at any range).
     ``threads > 1`` spreads the pair terms and the agents' steps over that many threads (never from
     inside a parallel region: :func:`agent_threads`); the results are the same bits.
 
@@ -284,13 +287,19 @@ def advance(
         for i in range(N):
             own[i] = _own_objective(q, qo, i, ag) + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
     faulty = not is_perfect(sensor)
+    reach = max(cfg.R, cfg.r)
+    pairs = pair_list(q, reach)  # the inner steps' neighbours (no rows on the all-pairs path)
+    listed = pairs[0].shape[0] > 0
     t = t0
     for step in range(n_steps):
         tick = clock[0]
         if sensor.delay > 0:
             record(q, v, qh, vh, tick)
+        if listed and step > 0 and outgrown(q, pairs, reach):
+            pairs = pair_list(q, reach)
         if law:
-            V = control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, False, threads)
+            pair_sum = _pair_terms(q, cfg, ua, nearest, close, pairs, threads)
+            V = law_from_pairs(q, v, qo, ag, uo, ua, u, pair_sum)
             _note_energy(V + store.sum(), t, dt, diag)
             if faulty:  # the avoidance term from the readings: u = u^o + u^a~ - kappa q'
                 perceived_avoidance(q, v, qh, vh, tick, sensor, cfg.R, cfg.h, ua)
@@ -299,7 +308,7 @@ def advance(
                         ua[i, k] *= -ag.mubar[i]
                         u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * v[i, k]
         else:
-            pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, False, threads)
+            pair_sum = _pair_terms(q, cfg, ua, nearest, close, pairs, threads)
             if shielded_force:
                 _note_energy(_swarm_energy(q, v, store, ag, pair_sum), t, dt, diag)
                 if faulty:
@@ -337,6 +346,15 @@ def advance(
             diag[MAX_DV] = W - diag[V_LAST]
             diag[MAX_DV_T] = t - dt
     _note_distances(nearest, close, t, diag, window)
+
+
+@njit(cache=True)
+def _pair_terms(q, cfg, grad_sum, nearest, close, pairs, threads):
+    """:func:`lagav_env.control.law.avoidance_sum` without ``far``, over the pair list ``pairs``
+    when it has rows (the same bits either way)."""
+    if pairs[0].shape[0] > 0:
+        return avoidance_sum_listed(q, cfg.R, cfg.h, cfg.r, grad_sum, nearest, close, pairs, threads)
+    return avoidance_sum(q, cfg.R, cfg.h, cfg.r, grad_sum, nearest, close, False, threads)
 
 
 #: Agent i's work vectors in one step of :func:`advance`, each (n,), named by what they hold:

@@ -129,6 +129,74 @@ def avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far, thre
 
 
 @njit(cache=True)
+def avoidance_sum_listed(q, R, h, r, grad_sum, nearest, close, pairs, threads=1):
+    """:func:`avoidance_sum` without ``far`` over the pair list ``pairs``
+    (:func:`lagav_env.neighbors.pair_list` of radius ``max(R, r)``, not outgrown): the same bits,
+    without a grid or a sort per call. ``threads > 1`` spreads the agents as
+    :func:`avoidance_sum_threaded` does."""
+    if threads > 1:
+        return _listed_threaded(q, R, h, r, grad_sum, nearest, close, pairs, threads)
+    offsets, members, split = pairs[0], pairs[1], pairs[2]
+    reach = max(R, r)
+    grad_sum[:] = 0.0
+    pair_sum = 0.0
+    for i in range(q.shape[0]):
+        best = math.inf
+        n_close = 0
+        for a in range(offsets[i], offsets[i + 1]):
+            d = distance(q, i, members[a])
+            best = min(best, d)
+            if d <= r:
+                n_close += 1
+        nearest[i] = best if best < reach else math.inf
+        close[i] = n_close
+        row = 0.0
+        for a in range(split[i], offsets[i + 1]):
+            j = members[a]
+            d = distance(q, i, j)
+            if d < R:
+                row += _add_pair(q, i, j, d, R, h, grad_sum)
+        pair_sum += row
+    return pair_sum
+
+
+@njit(cache=True, parallel=True)
+def _listed_threaded(q, R, h, r, grad_sum, nearest, close, pairs, threads):
+    """:func:`avoidance_sum_listed` in ``threads`` runs of agents, agent-centric as
+    :func:`avoidance_sum_threaded`: the same bits."""
+    offsets, members = pairs[0], pairs[1]
+    N, n = q.shape
+    reach = max(R, r)
+    rows = np.empty(N)
+    for c in prange(threads):
+        for i in range(c * N // threads, (c + 1) * N // threads):
+            best = math.inf
+            n_close = 0
+            for k in range(n):
+                grad_sum[i, k] = 0.0
+            row = 0.0
+            for a in range(offsets[i], offsets[i + 1]):
+                j = members[a]
+                d = distance(q, i, j)
+                best = min(best, d)
+                if d <= r:
+                    n_close += 1
+                if d < R:
+                    scale = avoidance_scale(d, R, h)  # eq. (11)
+                    for k in range(n):
+                        grad_sum[i, k] += scale * (q[i, k] - q[j, k])
+                    if j > i:
+                        row += avoidance_value(d, R, h)
+            nearest[i] = best if best < reach else math.inf
+            close[i] = n_close
+            rows[i] = row
+    pair_sum = 0.0
+    for i in range(N):
+        pair_sum += rows[i]
+    return pair_sum
+
+
+@njit(cache=True)
 def _scan_block(q, i, R, r, grid, far, cand, found, later_only):
     """Agent i's pass over its ``3^n`` block of cells: writes into ``found`` the agents within R
     (only those after i if ``later_only``), ascending; returns ``(how many, nearest, close)`` as
@@ -174,8 +242,16 @@ def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, far=True, threads=
     ``ag`` is a :class:`lagav_env.params.KernelAgents` and ``cfg`` a
     :class:`lagav_env.state.KernelConfig` (radii ``R, h, r``). Returns ``V`` of eq. (18).
     """
+    pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, far, threads)
+    return law_from_pairs(q, v, qo, ag, uo, ua, u, pair_sum)
+
+
+@njit(cache=True)
+def law_from_pairs(q, v, qo, ag, uo, ua, u, pair_sum):
+    """:func:`control_law` given the pair terms: ``ua`` holds ``sum_j dV^a_ij/dq_i`` and
+    ``pair_sum`` the sum of ``V^a`` over pairs (:func:`avoidance_sum`); ``ua`` becomes eq. (9)."""
     N, n = q.shape
-    V = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, far, threads)
+    V = pair_sum
     for i in range(N):
         d = 0.0
         for k in range(n):

@@ -8,11 +8,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import lagav_env
-from lagav_env.control.law import avoidance_sum, avoidance_sum_cells, avoidance_sum_pairs
-from lagav_env.neighbors import build_grid, empty_grid, within
+from lagav_env.control.law import (
+    avoidance_sum,
+    avoidance_sum_cells,
+    avoidance_sum_listed,
+    avoidance_sum_pairs,
+)
+from lagav_env.neighbors import SKIN, build_grid, empty_grid, outgrown, pair_list, use_cells, within
 from lagav_env.sensing import sense_neighbors, sense_neighbors_on
 from lagav_env.sim import run_steps
-from lagav_env.state import MODE_FORCE, NEAREST, Diagnostics, SwarmState, kernel_config
+from lagav_env.state import MAX_CLOSE, MODE_FORCE, NEAREST, Diagnostics, SwarmState, kernel_config
 
 R, H, RMIN = 6.0, 4.0, 2.0
 
@@ -51,10 +56,44 @@ def _dist(q):
 
 
 def _avoidance(fn, q, *grid, far=True):
+    """``fn``'s pair sum, gradients, nearest and close counts at ``q`` (``far=None``: ``fn`` takes
+    no ``far``, its last arguments are ``grid``)."""
     N, n = q.shape
     grad, nearest, close = np.full((N, n), np.nan), np.full(N, np.nan), np.full(N, -1, dtype=np.int64)
-    pair_sum = fn(q, R, H, RMIN, grad, nearest, close, *grid, far)
+    pair_sum = fn(q, R, H, RMIN, grad, nearest, close, *grid, *(() if far is None else (far,)))
     return pair_sum, grad, nearest, close
+
+
+@settings(max_examples=60, deadline=None)
+@given(**swarms, moved=st.floats(0.0, 0.999), threads=st.sampled_from([1, 2, 3]))
+def test_the_pair_list_gives_all_pairs_bits_until_it_is_outgrown(seed, N, n, layout, moved, threads):
+    """Built at one state, the Verlet list gives the all-pairs bits (without ``far``) at any state
+    whose agents are each at most ``SKIN c / 2`` from it, and :func:`outgrown` says when one is
+    farther. Its rows are ascending and split at i."""
+    q0 = _swarm(seed, N, n, layout)
+    pairs = pair_list(q0, R)
+    if not use_cells(N, n):  # the all-pairs path keeps no list
+        assert pairs[0].shape == (0,)
+        return
+    offsets, members, split = pairs[0], pairs[1], pairs[2]
+    d0 = _dist(q0)
+    for i in range(N):
+        row = members[offsets[i] : offsets[i + 1]]
+        np.testing.assert_array_equal(row, np.flatnonzero(d0[i] < R * (1 + SKIN) * (1 + 1e-6)))
+        assert (row[: split[i] - offsets[i]] < i).all() and (row[split[i] - offsets[i] :] > i).all()
+    rng = np.random.default_rng(seed)
+    step = rng.normal(size=(N, n))
+    step *= moved * 0.5 * SKIN * R / np.maximum(np.linalg.norm(step, axis=1, keepdims=True), 1e-300)
+    q = q0 + step if layout != "huge" else q0  # at 1e12 the step rounds away
+    assert not outgrown(q, pairs, R)
+    ref = _avoidance(avoidance_sum_pairs, q, far=False)
+    got = _avoidance(avoidance_sum_listed, q, pairs, threads, far=None)
+    assert got[0] == ref[0]
+    for a, b in zip(got[1:], ref[1:], strict=True):
+        np.testing.assert_array_equal(a, b)
+    beyond = q0.copy()
+    beyond[N // 2, 0] += 0.5 * SKIN * R * 1.001
+    assert outgrown(beyond, pairs, R)
 
 
 @settings(max_examples=60, deadline=None)
@@ -142,6 +181,26 @@ def test_a_calls_nearest_is_every_steps_below_R_and_the_end_states_beyond(N):
     np.testing.assert_array_equal(diagnostics.window[:, NEAREST], expected)
     assert diagnostics.min_pair_distance == expected.min()
     assert np.isfinite(expected).all() and (expected >= params.R).any()  # both kinds of agent occur
+
+
+def test_a_call_that_outgrows_its_pair_list_rebuilds_it():
+    """Fast agents (several skins in a call of 40 steps) crowded inside R: one call steps exactly
+    as 40 calls of one step, each of which builds its pair list anew."""
+    N = 200
+    rng = np.random.default_rng(5)
+    params = lagav_env.parallel_env("random", N=N).scenario.params
+    q0 = rng.uniform(-2 * params.R, 2 * params.R, (N, 2)) * np.sqrt(N) / 4
+    state = SwarmState(q0.copy(), rng.normal(0.0, 8.0, (N, 2)), q0.copy(), 0.0)
+    cfg, dt, force = kernel_config(params, mode=MODE_FORCE), 0.01, rng.normal(0.0, 5.0, (N, 2))
+    walk = state.copy()
+    for _ in range(40):
+        run_steps(params, walk, dt, 1, Diagnostics(N), cfg, u_ext=force)
+    diagnostics = Diagnostics(N)
+    run_steps(params, state, dt, 40, diagnostics, cfg, u_ext=force)
+    np.testing.assert_array_equal(state.q, walk.q)
+    np.testing.assert_array_equal(state.v, walk.v)
+    assert np.linalg.norm(state.q - q0, axis=1).max() > 4 * SKIN * params.R  # many rebuilds
+    assert diagnostics.window[:, MAX_CLOSE].max() > 0 and (_dist(q0) < params.R).any()
 
 
 def test_nearest_beyond_R_through_rings_and_edges():
