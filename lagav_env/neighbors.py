@@ -17,9 +17,11 @@ block of cells within Chebyshev distance ``k`` of i's cell holds every agent wit
 agent at any distance by widening the block one ring of cells at a time until the best distance
 found is within the block's reach (or the block covers the grid).
 
-Within one kernel call the pair terms run on a Verlet list (:func:`pair_list`), built on the cell
-list with a skin and kept until some agent has moved half the skin: each later step then reads
-only the listed pairs, already in ascending order, instead of ``3^n`` cells and a sort per agent.
+Within one kernel call of a slow enough swarm the pair terms run on a Verlet list
+(:func:`pair_list`), built on the cell list with a skin and kept until some agent has moved half
+the skin: each later step then reads only the listed pairs, already in ascending order, instead
+of ``3^n`` cells and a sort per agent. A swarm too fast for the list to last a few steps
+(:func:`pair_list_pays`) searches the cell list at every step.
 
 The cell list needs finite coordinates, a radius ``0 < R < inf`` and ``n <= 3``; otherwise the
 callers take the all-pairs path (:func:`build_grid` reports it).
@@ -237,6 +239,25 @@ def grid_for(q, R):
 #: other, so it holds every pair within ``c`` until some agent has moved ``SKIN c / 2`` from where
 #: the list was built (:func:`pair_list`).
 SKIN = 0.25
+
+
+#: A pair list is built only where the swarm's speeds let it serve at least this many kernel steps
+#: (:func:`pair_list_pays`): its build costs about two passes over the cell list.
+LIST_MIN_STEPS = 3
+
+
+@njit_leaf
+def pair_list_pays(v, dt, c):
+    """Whether at the speeds ``v`` (N, n) no agent leaves a :func:`pair_list` of radius ``c`` within
+    ``LIST_MIN_STEPS`` steps of ``dt`` (else the callers search the cell list at every step)."""
+    bound = (0.5 * SKIN * c / (LIST_MIN_STEPS * dt)) ** 2
+    for i in range(v.shape[0]):
+        s = 0.0
+        for k in range(v.shape[1]):
+            s += v[i, k] ** 2
+        if s > bound:
+            return False
+    return True
 
 
 @njit(cache=True)

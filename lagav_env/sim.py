@@ -60,7 +60,7 @@ from lagav_env.control.setpoint import (
     near_deadlock,
     setpoint_step,
 )
-from lagav_env.neighbors import outgrown, pair_list, use_cells
+from lagav_env.neighbors import LIST_MIN_STEPS, no_pair_list, outgrown, pair_list, pair_list_pays, use_cells
 from lagav_env.params import SwarmParams
 from lagav_env.state import (
     CBF_INFEASIBLE,
@@ -239,9 +239,10 @@ def advance(
     Sensing: ``clock`` (1,) counts the run's kernel steps (the generator's step coordinate) and
     ``qh``, ``vh`` (delay + 1, N, n) are the history rings of a delayed sensor (unused without delay).
 
-    On the cell list the steps read their pairs from a Verlet list built at the call's start and
-    rebuilt when an agent has moved half its skin (:func:`lagav_env.neighbors.pair_list`); the
-    state the call ends in is evaluated on a fresh grid (its nearest distances at any range).
+    On the cell list the steps of a slow enough swarm read their pairs from a Verlet list built at
+    the call's start and rebuilt when an agent has moved half its skin, and the cell list again
+    once the list lasts fewer than ``LIST_MIN_STEPS`` steps (:mod:`lagav_env.neighbors`); the state
+    the call ends in is evaluated on a fresh grid (its nearest distances at any range).
     ``threads > 1`` spreads the pair terms and the agents' steps over that many threads (never from
     inside a parallel region: :func:`agent_threads`); the results are the same bits.
 
@@ -288,15 +289,18 @@ def advance(
             own[i] = _own_objective(q, qo, i, ag) + kinetic_energy(ag.kind[i], ag.vp, q, v, i) / ag.mubar[i]
     faulty = not is_perfect(sensor)
     reach = max(cfg.R, cfg.r)
-    pairs = pair_list(q, reach)  # the inner steps' neighbours (no rows on the all-pairs path)
-    listed = pairs[0].shape[0] > 0
+    pairs = pair_list(q, reach) if pair_list_pays(v, dt, reach) else no_pair_list()
+    listed = pairs[0].shape[0] > 0  # the inner steps' neighbours (none: the cell list or all pairs)
+    built = 0
     t = t0
     for step in range(n_steps):
         tick = clock[0]
         if sensor.delay > 0:
             record(q, v, qh, vh, tick)
         if listed and step > 0 and outgrown(q, pairs, reach):
-            pairs = pair_list(q, reach)
+            listed = step - built >= LIST_MIN_STEPS  # else the swarm sped up: the cell list from here
+            pairs = pair_list(q, reach) if listed else no_pair_list()
+            built = step
         if law:
             pair_sum = _pair_terms(q, cfg, ua, nearest, close, pairs, threads)
             V = law_from_pairs(q, v, qo, ag, uo, ua, u, pair_sum)

@@ -14,7 +14,16 @@ from lagav_env.control.law import (
     avoidance_sum_listed,
     avoidance_sum_pairs,
 )
-from lagav_env.neighbors import SKIN, build_grid, empty_grid, outgrown, pair_list, use_cells, within
+from lagav_env.neighbors import (
+    SKIN,
+    build_grid,
+    empty_grid,
+    outgrown,
+    pair_list,
+    pair_list_pays,
+    use_cells,
+    within,
+)
 from lagav_env.sensing import sense_neighbors, sense_neighbors_on
 from lagav_env.sim import run_steps
 from lagav_env.state import MAX_CLOSE, MODE_FORCE, NEAREST, Diagnostics, SwarmState, kernel_config
@@ -183,15 +192,20 @@ def test_a_calls_nearest_is_every_steps_below_R_and_the_end_states_beyond(N):
     assert np.isfinite(expected).all() and (expected >= params.R).any()  # both kinds of agent occur
 
 
-def test_a_call_that_outgrows_its_pair_list_rebuilds_it():
-    """Fast agents (several skins in a call of 40 steps) crowded inside R: one call steps exactly
-    as 40 calls of one step, each of which builds its pair list anew."""
+@pytest.mark.parametrize("push", [5.0, 3000.0])  # the list rebuilt; the swarm outruns it mid-call
+def test_a_call_that_outgrows_its_pair_list_steps_as_one_step_calls(push):
+    """Agents crowded inside R, slow enough at the start for a pair list and then several skins in a
+    call of 40 steps (or, pushed hard, too fast for it within a few steps): one call steps exactly
+    as 40 calls of one step, each of which searches its pairs afresh."""
     N = 200
     rng = np.random.default_rng(5)
     params = lagav_env.parallel_env("random", N=N).scenario.params
     q0 = rng.uniform(-2 * params.R, 2 * params.R, (N, 2)) * np.sqrt(N) / 4
-    state = SwarmState(q0.copy(), rng.normal(0.0, 8.0, (N, 2)), q0.copy(), 0.0)
-    cfg, dt, force = kernel_config(params, mode=MODE_FORCE), 0.01, rng.normal(0.0, 5.0, (N, 2))
+    v0 = rng.normal(0.0, 5.0, (N, 2))
+    v0 *= np.minimum(1.0, 15.0 / np.linalg.norm(v0, axis=1, keepdims=True))
+    state = SwarmState(q0.copy(), v0, q0.copy(), 0.0)
+    cfg, dt, force = kernel_config(params, mode=MODE_FORCE), 0.01, rng.normal(0.0, push, (N, 2))
+    assert pair_list_pays(state.v, dt, max(params.R, params.r))
     walk = state.copy()
     for _ in range(40):
         run_steps(params, walk, dt, 1, Diagnostics(N), cfg, u_ext=force)
@@ -199,7 +213,7 @@ def test_a_call_that_outgrows_its_pair_list_rebuilds_it():
     run_steps(params, state, dt, 40, diagnostics, cfg, u_ext=force)
     np.testing.assert_array_equal(state.q, walk.q)
     np.testing.assert_array_equal(state.v, walk.v)
-    assert np.linalg.norm(state.q - q0, axis=1).max() > 4 * SKIN * params.R  # many rebuilds
+    assert np.linalg.norm(state.q - q0, axis=1).max() > 2 * SKIN * params.R  # outgrown, several times
     assert diagnostics.window[:, MAX_CLOSE].max() > 0 and (_dist(q0) < params.R).any()
 
 
