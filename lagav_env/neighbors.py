@@ -44,7 +44,7 @@ CELL_LIST_MIN_N = (40, 40, 96)
 SLACK = 1e-6
 #: The grid has at most ``CELLS_PER_AGENT * N + 8`` cells.
 CELLS_PER_AGENT = 4
-#: Neighbour lists up to this long are sorted by insertion, longer ones by ``ndarray.sort``.
+#: Neighbour lists up to this long are sorted by insertion, longer ones by heapsort.
 _INSERTION_MAX = 32
 
 
@@ -191,11 +191,16 @@ def ring_nearest(q, i, grid, best, out):
     return best
 
 
-@njit(cache=True)
+@njit_leaf
 def sort_ascending(a, m):
-    """Sort ``a[:m]`` in place (insertion sort for short lists)."""
+    """Sort ``a[:m]`` in place: by insertion for short lists, else by heapsort (no view, no
+    allocation, so that the per-agent helpers that call it stay :func:`njit_leaf`)."""
     if m > _INSERTION_MAX:
-        a[:m].sort()
+        for root in range(m // 2 - 1, -1, -1):
+            _sift_down(a, root, m)
+        for end in range(m - 1, 0, -1):
+            a[0], a[end] = a[end], a[0]
+            _sift_down(a, 0, end)
         return
     for p in range(1, m):
         x = a[p]
@@ -204,6 +209,21 @@ def sort_ascending(a, m):
             a[t] = a[t - 1]
             t -= 1
         a[t] = x
+
+
+@njit_leaf
+def _sift_down(a, root, end):
+    """Restore the max-heap ``a[:end]`` below ``root``."""
+    while True:
+        child = 2 * root + 1
+        if child >= end:
+            return
+        if child + 1 < end and a[child] < a[child + 1]:
+            child += 1
+        if a[root] >= a[child]:
+            return
+        a[root], a[child] = a[child], a[root]
+        root = child
 
 
 @njit(cache=True)

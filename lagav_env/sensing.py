@@ -18,7 +18,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit, prange
 
-from lagav_env._jit import PARALLEL_MIN_SWARMS
+from lagav_env._jit import PARALLEL_MIN_SWARMS, njit_leaf
 from lagav_env.neighbors import distance, gather, grid_for
 
 
@@ -103,7 +103,7 @@ def sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid):
     return in_range
 
 
-@njit(cache=True)
+@njit_leaf
 def _keep_nearest(d, j, top_d, top_j, filled):
     """Insert ``(d, j)`` into the ``filled`` smallest pairs kept in ``top_d, top_j`` (ordered by
     distance, then index; at most their length); returns the new count."""

@@ -16,6 +16,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from lagav_env._jit import njit_leaf
 from lagav_env.control.avoidance import avoidance_scale, avoidance_value
 from lagav_env.control.objective import objective_scale, objective_value
 from lagav_env.neighbors import distance, gather, grid_for, ring_nearest, sort_ascending
@@ -196,7 +197,7 @@ def _listed_threaded(q, R, h, r, grad_sum, nearest, close, pairs, threads):
     return pair_sum
 
 
-@njit(cache=True)
+@njit_leaf
 def _scan_block(q, i, R, r, grid, far, cand, found, later_only):
     """Agent i's pass over its ``3^n`` block of cells: writes into ``found`` the agents within R
     (only those after i if ``later_only``), ascending; returns ``(how many, nearest, close)`` as
@@ -221,7 +222,7 @@ def _scan_block(q, i, R, r, grid, far, cand, found, later_only):
     return m, nearest, close
 
 
-@njit(cache=True)
+@njit_leaf
 def _add_pair(q, i, j, d, R, h, grad_sum):
     """Add the pair's eq. (11) gradient to ``grad_sum[i]`` and its negative to ``grad_sum[j]``;
     returns its ``V^a`` (eq. 10)."""

@@ -21,6 +21,7 @@ from lagav_env.neighbors import (
     outgrown,
     pair_list,
     pair_list_pays,
+    sort_ascending,
     use_cells,
     within,
 )
@@ -252,3 +253,17 @@ def test_grid_refuses_what_it_cannot_hold():
     grid = build_grid(spread, R)
     assert grid[2].prod() <= 4 * 50 + 8  # a huge extent gets wide cells, not a huge grid
     np.testing.assert_array_equal(_avoidance(avoidance_sum_cells, spread, grid)[2], 0.0)
+
+
+@pytest.mark.parametrize("m", [0, 1, 2, 31, 32, 33, 34, 100, 257])  # insertion sort, heapsort
+def test_sort_ascending_sorts_the_prefix_in_place(m):
+    rng = np.random.default_rng(m)
+    a = rng.permutation(400).astype(np.int64)
+    head, tail = np.sort(a[:m]), a[m:].copy()
+    sort_ascending(a, m)
+    np.testing.assert_array_equal(a[:m], head)
+    assert (np.diff(a[:m]) > 0).all()
+    np.testing.assert_array_equal(a[m:], tail)
+    repeated = np.repeat(np.arange(m // 2 + 1), 2)[:m][::-1].copy()
+    sort_ascending(repeated, m)
+    np.testing.assert_array_equal(repeated, np.sort(repeated))
