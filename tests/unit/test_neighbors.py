@@ -27,7 +27,15 @@ from lagav_env.neighbors import (
 )
 from lagav_env.sensing import sense_neighbors, sense_neighbors_on
 from lagav_env.sim import run_steps
-from lagav_env.state import MAX_CLOSE, MODE_FORCE, NEAREST, Diagnostics, SwarmState, kernel_config
+from lagav_env.state import (
+    MAX_CLOSE,
+    MODE_ADDITIVE,
+    MODE_FORCE,
+    NEAREST,
+    Diagnostics,
+    SwarmState,
+    kernel_config,
+)
 
 R, H, RMIN = 6.0, 4.0, 2.0
 
@@ -195,9 +203,9 @@ def test_a_calls_nearest_is_every_steps_below_R_and_the_end_states_beyond(N):
 
 @pytest.mark.parametrize("push", [5.0, 3000.0])  # the list rebuilt; the swarm outruns it mid-call
 def test_a_call_that_outgrows_its_pair_list_steps_as_one_step_calls(push):
-    """Agents crowded inside R, slow enough at the start for a pair list and then several skins in a
-    call of 40 steps (or, pushed hard, too fast for it within a few steps): one call steps exactly
-    as 40 calls of one step, each of which searches its pairs afresh."""
+    """Agents crowded inside R under the additive filter, slow enough at the start for a pair list,
+    then several skins in a call of 40 steps (or, pushed hard, too fast for the list within a few
+    steps): one call steps exactly as 40 calls of one step, each of which searches its pairs afresh."""
     N = 200
     rng = np.random.default_rng(5)
     params = lagav_env.parallel_env("random", N=N).scenario.params
@@ -205,7 +213,8 @@ def test_a_call_that_outgrows_its_pair_list_steps_as_one_step_calls(push):
     v0 = rng.normal(0.0, 5.0, (N, 2))
     v0 *= np.minimum(1.0, 15.0 / np.linalg.norm(v0, axis=1, keepdims=True))
     state = SwarmState(q0.copy(), v0, q0.copy(), 0.0)
-    cfg, dt, force = kernel_config(params, mode=MODE_FORCE), 0.01, rng.normal(0.0, push, (N, 2))
+    # additive: u = u_ext + u^a - kappa q', so a pair the list missed would change the motion
+    cfg, dt, force = kernel_config(params, mode=MODE_ADDITIVE), 0.01, rng.normal(0.0, push, (N, 2))
     assert pair_list_pays(state.v, dt, max(params.R, params.r))
     walk = state.copy()
     for _ in range(40):
