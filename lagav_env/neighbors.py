@@ -44,6 +44,9 @@ CELL_LIST_MIN_N = (40, 40, 96)
 SLACK = 1e-6
 #: The grid has at most ``CELLS_PER_AGENT * N + 8`` cells.
 CELLS_PER_AGENT = 4
+#: A hashed grid (:func:`build_grid`) needs fewer than this many cells along each axis, so that a
+#: cell's coordinates are exact in a float and its hash cannot overflow.
+_HASH_MAX_CELLS = 2.0**40
 #: Neighbour lists up to this long are sorted by insertion, longer ones by heapsort.
 _INSERTION_MAX = 32
 
@@ -74,17 +77,39 @@ def empty_grid():
         np.zeros(1, dtype=np.int64),
         np.zeros(0, dtype=np.int64),
         np.zeros(3),
+        0,
     )
 
 
+@njit_leaf
+def _bucket(x, y, z, mask):
+    """The hash table slot of cell ``(x, y, z)`` (a spatial hash, ``mask + 1`` a power of two)."""
+    return ((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) & mask
+
+
+@njit_leaf
+def cell_slot(grid, x, y, z):
+    """Where cell ``(x, y, z)`` of ``grid`` keeps its agents: its index in the box, or its hash slot
+    (which other cells may share: :func:`gather` keeps only the cell's own agents)."""
+    dims, mask = grid[2], grid[7]
+    if mask:
+        return _bucket(x, y, z, mask)
+    return x + dims[0] * (y + dims[1] * z)
+
+
 @njit(cache=True)
-def build_grid(q, R):
+def build_grid(q, R, hashed=False):
     """Counting-sort the agents ``q`` (N, n) into cells of side ``s >= (1 + SLACK) R``.
 
-    Returns ``(s, reach, dims, coord, start, members, lo)``: ``dims`` (3,) cells per axis (1 beyond n),
-    ``coord`` (N, 3) each agent's cell, and cell ``c = x + dims_0 (y + dims_1 z)`` holds the agents
-    ``members[start[c]:start[c + 1]]`` in ascending order; ``lo`` (3,) is the grid's corner and
-    ``reach = s / (1 + SLACK)``. Returns
+    Returns ``(s, reach, dims, coord, start, members, lo, mask)``: ``dims`` (3,) cells per axis (1
+    beyond n), ``coord`` (N, 3) each agent's cell, and the slot ``c = cell_slot(grid, x, y, z)``
+    holds the agents ``members[start[c]:start[c + 1]]`` in ascending order; ``lo`` (3,) is the
+    grid's corner and ``reach = s / (1 + SLACK)``. The box of cells is capped at
+    ``CELLS_PER_AGENT N + 8`` cells; a swarm spread wider (a few agents far out, or a swarm that
+    disperses) gets wider cells, or with ``hashed`` keeps cells of side ``(1 + SLACK) R`` in a hash
+    table of ``mask + 1 >= 2 N`` slots (``mask`` 0: the box itself). A hashed grid serves queries
+    within its reach (:func:`gather` at ``k = 1``); the ring search of :func:`ring_nearest` takes
+    the box, whose rings stay few however far apart the agents are. Returns
     :func:`empty_grid` (reach 0) when a coordinate or the extent is not finite, ``R`` is not in
     ``(0, inf)`` or ``n > 3``.
     """
@@ -109,24 +134,36 @@ def build_grid(q, R):
                 return empty_grid()
     cap = CELLS_PER_AGENT * N + 8
     s = R * (1.0 + SLACK)
+    mask = 0
     while True:
         cells = 1.0
+        widest = 0.0
         for k in range(n):
             cells *= math.floor(ext[k] / s) + 1.0
+            widest = max(widest, ext[k] / s)
         if cells <= cap:
+            break
+        if hashed and widest < _HASH_MAX_CELLS:
+            mask = 1
+            while mask < 2 * N:
+                mask *= 2
+            mask -= 1
             break
         s *= max((cells / cap) ** (1.0 / n), 1.01)
     dims = np.ones(3, dtype=np.int64)
     for k in range(n):
         dims[k] = int(ext[k] / s) + 1  # truncation is floor: ext >= 0
-    ncells = dims[0] * dims[1] * dims[2]
+    ncells = mask + 1 if mask else dims[0] * dims[1] * dims[2]
     coord = np.zeros((N, 3), dtype=np.int64)
     start = np.zeros(ncells + 1, dtype=np.int64)
     cell_of = np.empty(N, dtype=np.int64)
     for i in range(N):
         for k in range(n):
             coord[i, k] = min(int((q[i, k] - lo[k]) / s), dims[k] - 1)
-        c = coord[i, 0] + dims[0] * (coord[i, 1] + dims[1] * coord[i, 2])
+        if mask:
+            c = _bucket(coord[i, 0], coord[i, 1], coord[i, 2], mask)
+        else:
+            c = coord[i, 0] + dims[0] * (coord[i, 1] + dims[1] * coord[i, 2])
         cell_of[i] = c
         start[c + 1] += 1
     for c in range(ncells):
@@ -138,14 +175,14 @@ def build_grid(q, R):
     for c in range(ncells, 0, -1):
         start[c] = start[c - 1]
     start[0] = 0
-    return s, s / (1.0 + SLACK), dims, coord, start, members, lo
+    return s, s / (1.0 + SLACK), dims, coord, start, members, lo, mask
 
 
 @njit_leaf
 def gather(grid, i, k, shell, out):
     """Write into ``out`` the agents other than ``i`` in the cells within Chebyshev distance ``k`` of
     i's cell (only those at distance exactly ``k`` if ``shell``), cell by cell; returns how many."""
-    dims, coord, start, members = grid[2], grid[3], grid[4], grid[5]
+    dims, coord, start, members, hashed = grid[2], grid[3], grid[4], grid[5], grid[7] != 0
     cx, cy, cz = coord[i, 0], coord[i, 1], coord[i, 2]
     m = 0
     for z in range(max(cz - k, 0), min(cz + k + 1, dims[2])):
@@ -153,10 +190,10 @@ def gather(grid, i, k, shell, out):
             for x in range(max(cx - k, 0), min(cx + k + 1, dims[0])):
                 if shell and max(abs(x - cx), abs(y - cy), abs(z - cz)) < k:
                     continue
-                c = x + dims[0] * (y + dims[1] * z)
+                c = cell_slot(grid, x, y, z)
                 for p in range(start[c], start[c + 1]):
                     j = members[p]
-                    if j != i:
+                    if j != i and not (hashed and (coord[j, 0] != x or coord[j, 1] != y or coord[j, 2] != z)):
                         out[m] = j
                         m += 1
     return m
@@ -247,11 +284,11 @@ def within(q, i, R, grid, out):
 
 
 @njit(cache=True)
-def grid_for(q, R):
-    """:func:`build_grid` of radius ``R`` when the swarm takes the cell list (:func:`use_cells`),
-    else :func:`empty_grid`."""
+def grid_for(q, R, hashed=True):
+    """:func:`build_grid` of radius ``R`` (``hashed`` for queries within R only) when the swarm
+    takes the cell list (:func:`use_cells`), else :func:`empty_grid`."""
     if use_cells(q.shape[0], q.shape[1]):
-        return build_grid(q, R)
+        return build_grid(q, R, hashed)
     return empty_grid()
 
 
@@ -302,7 +339,7 @@ def pair_list(q, c):
     listed = c * (1.0 + SKIN) * (1.0 + SLACK)  # SLACK: rounding of the displacement test
     if not use_cells(N, q.shape[1]):
         return no_pair_list()
-    grid = build_grid(q, listed)
+    grid = build_grid(q, listed, True)
     if grid[1] <= 0.0:
         return no_pair_list()
     cand = np.empty(N, dtype=np.int64)

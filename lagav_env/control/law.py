@@ -37,7 +37,7 @@ def avoidance_sum(q, R, h, r, grad_sum, nearest, close, far=True, threads=1):
     all-pairs loop by swarm size (:mod:`lagav_env.neighbors`), on the cell list spread over
     ``threads`` threads when ``threads > 1``; every path gives the same bits.
     """
-    grid = grid_for(q, max(R, r))
+    grid = grid_for(q, max(R, r), not far)  # the ring search of far takes the box
     if grid[1] > 0.0:
         if threads > 1:
             return avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far, threads)

@@ -56,12 +56,16 @@ def _swarm(seed, N, n, layout):
     if layout == "coincident":  # repeated positions (d = 0) and one cell holding many agents
         base = rng.uniform(-R, R, (max(N // 4, 1), n))
         return base[rng.integers(0, base.shape[0], N)]
+    if layout == "outliers":  # a few agents far out: the box of cells is capped, the hashed grid is not
+        q = rng.uniform(-side / 2, side / 2, (N, n))
+        q[: max(N // 20, 1)] *= 1e4
+        return q
     if layout == "huge":  # far from the origin, the swarm small against its coordinates
         return 1e12 + rng.uniform(-side / 2, side / 2, (N, n))
     raise AssertionError(layout)
 
 
-layouts = st.sampled_from(["spread", "clustered", "lattice", "coincident", "huge"])
+layouts = st.sampled_from(["spread", "clustered", "lattice", "coincident", "outliers", "huge"])
 swarms = dict(
     seed=st.integers(0, 2**32 - 1), N=st.integers(2, 300), n=st.sampled_from([2, 3]), layout=layouts
 )
@@ -121,10 +125,11 @@ def test_avoidance_cells_equal_all_pairs_bitwise(seed, N, n, layout, far):
     distance with ``far``, and without it exact below R and inf from R on."""
     q = _swarm(seed, N, n, layout)
     ref = _avoidance(avoidance_sum_pairs, q, far=far)
-    got = _avoidance(avoidance_sum_cells, q, build_grid(q, R), far=far)
-    assert got[0] == ref[0]
-    for a, b in zip(got[1:], ref[1:], strict=True):
-        np.testing.assert_array_equal(a, b)
+    for hashed in (False,) if far else (False, True):  # the ring search of far takes the box
+        got = _avoidance(avoidance_sum_cells, q, build_grid(q, R, hashed), far=far)
+        assert got[0] == ref[0]
+        for a, b in zip(got[1:], ref[1:], strict=True):
+            np.testing.assert_array_equal(a, b)
     d = _dist(q).min(axis=1)
     np.testing.assert_array_equal(ref[2], d if far else np.where(d < R, d, np.inf))
     np.testing.assert_array_equal(ref[3], (_dist(q) <= RMIN).sum(axis=1))
@@ -142,7 +147,7 @@ def test_sensed_slots_equal_all_pairs(seed, N, n, layout, K):
     v = np.random.default_rng(seed).normal(size=q.shape)
     K = min(K, N - 1)
     out = []
-    for grid in (empty_grid(), build_grid(q, R)):
+    for grid in (empty_grid(), build_grid(q, R), build_grid(q, R, True)):
         rel_pos, rel_vel, mask = (
             np.full((N, K, n), np.nan),
             np.full((N, K, n), np.nan),
@@ -150,8 +155,9 @@ def test_sensed_slots_equal_all_pairs(seed, N, n, layout, K):
         )
         in_range = sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid)
         out.append((in_range, rel_pos, rel_vel, mask))
-    for a, b in zip(*out, strict=True):
-        np.testing.assert_array_equal(a, b)
+    for other in out[1:]:
+        for a, b in zip(out[0], other, strict=True):
+            np.testing.assert_array_equal(a, b)
     d = _dist(q)
     in_range, rel_pos, _, mask = out[0]
     np.testing.assert_array_equal(in_range, (d <= R).sum(axis=1))
@@ -170,11 +176,11 @@ def test_within_lists_the_neighbours_ascending(seed, N, n, layout):
     """The CBF-QP's neighbour lists: every j with d < R (so pairs exactly R apart are out), ascending."""
     q = _swarm(seed, N, n, layout)
     d = _dist(q)
-    grid = build_grid(q, R)
     out = np.empty(N, dtype=np.int64)
-    for i in range(N):
-        m = within(q, i, R, grid, out)
-        np.testing.assert_array_equal(out[:m], np.flatnonzero(d[i] < R))
+    for grid in (build_grid(q, R), build_grid(q, R, True)):
+        for i in range(N):
+            m = within(q, i, R, grid, out)
+            np.testing.assert_array_equal(out[:m], np.flatnonzero(d[i] < R))
 
 
 @pytest.mark.parametrize("N", [12, 200])  # the all-pairs loop and the cell list
@@ -259,9 +265,22 @@ def test_grid_refuses_what_it_cannot_hold():
         assert build_grid(bad_q, bad_R)[1] == 0.0
     assert build_grid(np.zeros((50, 4)), R)[1] == 0.0
     spread = np.array([[0.0, 0.0], [1e300, 1e300]] * 25)
-    grid = build_grid(spread, R)
-    assert grid[2].prod() <= 4 * 50 + 8  # a huge extent gets wide cells, not a huge grid
-    np.testing.assert_array_equal(_avoidance(avoidance_sum_cells, spread, grid)[2], 0.0)
+    for hashed in (False, True):  # beyond 2^40 cells an axis the hashed grid falls back to the box
+        grid = build_grid(spread, R, hashed)
+        assert grid[2].prod() <= 4 * 50 + 8 and grid[7] == 0  # wide cells, not a huge grid
+        np.testing.assert_array_equal(_avoidance(avoidance_sum_cells, spread, grid)[2], 0.0)
+
+
+def test_a_dispersed_swarm_keeps_cells_of_R_in_the_hashed_grid():
+    """One agent 1e6 m out caps the box's cells at about 1e6 / sqrt(4 N) m; the hashed grid keeps
+    cells of side R in 2N or more slots (and the box only where it fits)."""
+    q = np.random.default_rng(1).uniform(0, 20 * R, (100, 2))
+    q[0] = 1e6
+    box, hashed = build_grid(q, R), build_grid(q, R, True)
+    assert box[0] > 1000 * R and box[7] == 0
+    assert hashed[0] == pytest.approx(R, rel=1e-5)
+    assert hashed[7] + 1 >= 200 and hashed[4].size == hashed[7] + 2
+    assert build_grid(q[1:], R, True)[7] == 0  # without the outlier the box holds cells of R
 
 
 @pytest.mark.parametrize("m", [0, 1, 2, 31, 32, 33, 34, 100, 257])  # insertion sort, heapsort

@@ -34,10 +34,11 @@ def test_the_threaded_pair_sum_is_the_serial_one_bitwise(seed, N, n, far, thread
     in swarms dense enough for many pairs within R."""
     rng = np.random.default_rng(seed)
     q = rng.uniform(-0.5, 0.5, (N, n)) * R * N ** (1.0 / n)
+    q[: N // 10] *= 1e4  # far-out agents: the box of cells is capped, the hashed grid keeps cells of R
     out = []
     for fn, extra in ((avoidance_sum_cells, ()), (avoidance_sum_threaded, (threads,))):
         grad, nearest, close = np.full((N, n), np.nan), np.full(N, np.nan), np.full(N, -1, dtype=np.int64)
-        pair_sum = fn(q, R, H, RMIN, grad, nearest, close, build_grid(q, R), far, *extra)
+        pair_sum = fn(q, R, H, RMIN, grad, nearest, close, build_grid(q, R, not far), far, *extra)
         out.append((pair_sum, grad, nearest, close))
     assert out[0][0] == out[1][0]
     for a, b in zip(out[0][1:], out[1][1:], strict=True):
