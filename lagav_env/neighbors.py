@@ -44,6 +44,8 @@ CELL_LIST_MIN_N = (40, 40, 96)
 SLACK = 1e-6
 #: The grid has at most ``CELLS_PER_AGENT * N + 8`` cells.
 CELLS_PER_AGENT = 4
+#: A hashed grid has at least this many slots per agent: fewer agents of other cells share a slot.
+HASH_SLOTS_PER_AGENT = 8
 #: A hashed grid (:func:`build_grid`) needs fewer than this many cells along each axis, so that a
 #: cell's coordinates are exact in a float and its hash cannot overflow.
 _HASH_MAX_CELLS = 2.0**40
@@ -145,7 +147,7 @@ def build_grid(q, R, hashed=False):
             break
         if hashed and widest < _HASH_MAX_CELLS:
             mask = 1
-            while mask < 2 * N:
+            while mask < HASH_SLOTS_PER_AGENT * N:
                 mask *= 2
             mask -= 1
             break

@@ -50,7 +50,13 @@ from numba import get_num_threads, njit, prange
 from lagav_env._jit import PARALLEL_MIN_AGENTS, PARALLEL_MIN_SWARMS, njit_leaf
 from lagav_env.control.cbf import INFEASIBLE, cbf_forces_sensed, qp_scratch
 from lagav_env.control.faults import PERFECT, Sensor, is_perfect, perceived_avoidance, record
-from lagav_env.control.law import avoidance_sum, avoidance_sum_listed, control_law, law_from_pairs
+from lagav_env.control.law import (
+    avoidance_sum,
+    avoidance_sum_listed,
+    avoidance_sum_sparse,
+    control_law,
+    law_from_pairs,
+)
 from lagav_env.control.objective import objective_scale, objective_value
 from lagav_env.control.setpoint import (
     bank_step,
@@ -60,7 +66,15 @@ from lagav_env.control.setpoint import (
     near_deadlock,
     setpoint_step,
 )
-from lagav_env.neighbors import LIST_MIN_STEPS, no_pair_list, outgrown, pair_list, pair_list_pays, use_cells
+from lagav_env.neighbors import (
+    LIST_MIN_STEPS,
+    SLACK,
+    no_pair_list,
+    outgrown,
+    pair_list,
+    pair_list_pays,
+    use_cells,
+)
 from lagav_env.params import SwarmParams
 from lagav_env.state import (
     CBF_INFEASIBLE,
@@ -241,8 +255,10 @@ def advance(
 
     On the cell list the steps of a slow enough swarm read their pairs from a Verlet list built at
     the call's start and rebuilt when an agent has moved half its skin, and the cell list again
-    once the list lasts fewer than ``LIST_MIN_STEPS`` steps (:mod:`lagav_env.neighbors`); the state
-    the call ends in is evaluated on a fresh grid (its nearest distances at any range).
+    once the list lasts fewer than ``LIST_MIN_STEPS`` steps (:mod:`lagav_env.neighbors`); a swarm
+    too fast for the list takes its first step's nearest distances at any range and skips, at the
+    later steps, the agents that cannot have come within reach since (:func:`_mark_lonely`). The
+    state the call ends in is evaluated on a fresh grid (its nearest distances at any range).
     ``threads > 1`` spreads the pair terms and the agents' steps over that many threads (never from
     inside a parallel region: :func:`agent_threads`); the results are the same bits.
 
@@ -292,6 +308,11 @@ def advance(
     pairs = pair_list(q, reach) if pair_list_pays(v, dt, reach) else no_pair_list()
     listed = pairs[0].shape[0] > 0  # the inner steps' neighbours (none: the cell list or all pairs)
     built = 0
+    # a swarm too fast for the list: the first step finds every agent's nearest at any range, and a
+    # later step skips the agents that cannot have come within reach since (_mark_lonely)
+    lonely = np.zeros(N if not listed and use_cells(N, n) else 0, dtype=np.bool_)
+    q_start = q.copy()
+    nearest_start = np.empty(N)
     t = t0
     for step in range(n_steps):
         tick = clock[0]
@@ -301,8 +322,10 @@ def advance(
             listed = step - built >= LIST_MIN_STEPS  # else the swarm sped up: the cell list from here
             pairs = pair_list(q, reach) if listed else no_pair_list()
             built = step
+        if lonely.shape[0] and step > 0:
+            _mark_lonely(q, q_start, nearest_start, reach, lonely)
         if law:
-            pair_sum = _pair_terms(q, cfg, ua, nearest, close, pairs, threads)
+            pair_sum = _pair_terms(q, cfg, ua, nearest, close, pairs, lonely, step, threads)
             V = law_from_pairs(q, v, qo, ag, uo, ua, u, pair_sum)
             _note_energy(V + store.sum(), t, dt, diag)
             if faulty:  # the avoidance term from the readings: u = u^o + u^a~ - kappa q'
@@ -312,7 +335,7 @@ def advance(
                         ua[i, k] *= -ag.mubar[i]
                         u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * v[i, k]
         else:
-            pair_sum = _pair_terms(q, cfg, ua, nearest, close, pairs, threads)
+            pair_sum = _pair_terms(q, cfg, ua, nearest, close, pairs, lonely, step, threads)
             if shielded_force:
                 _note_energy(_swarm_energy(q, v, store, ag, pair_sum), t, dt, diag)
                 if faulty:
@@ -325,6 +348,8 @@ def advance(
         clock[0] = tick + 1
         if step > 0:  # the call's first state closed the previous call (or is the run's start)
             _note_distances(nearest, close, t, diag, window)
+        elif lonely.shape[0]:
+            nearest_start[:] = nearest
         tau = t + dt - t0
         if threads > 1:
             _step_agents_threaded(
@@ -353,12 +378,41 @@ def advance(
 
 
 @njit(cache=True)
-def _pair_terms(q, cfg, grad_sum, nearest, close, pairs, threads):
-    """:func:`lagav_env.control.law.avoidance_sum` without ``far``, over the pair list ``pairs``
-    when it has rows (the same bits either way)."""
+def _pair_terms(q, cfg, grad_sum, nearest, close, pairs, lonely, step, threads):
+    """:func:`lagav_env.control.law.avoidance_sum` without ``far`` at one of :func:`advance`'s steps,
+    the same bits on every path: over the pair list ``pairs`` when it has rows; else, with a
+    ``lonely`` mask (the cell list), at the first step with ``far`` (its exact nearest distances
+    let the later steps skip agents: :func:`_mark_lonely`), at later steps skipping the marked
+    agents; else (all pairs) plainly."""
+    R, h, r = cfg.R, cfg.h, cfg.r
     if pairs[0].shape[0] > 0:
-        return avoidance_sum_listed(q, cfg.R, cfg.h, cfg.r, grad_sum, nearest, close, pairs, threads)
-    return avoidance_sum(q, cfg.R, cfg.h, cfg.r, grad_sum, nearest, close, False, threads)
+        return avoidance_sum_listed(q, R, h, r, grad_sum, nearest, close, pairs, threads)
+    if lonely.shape[0] == 0:
+        return avoidance_sum(q, R, h, r, grad_sum, nearest, close, False, threads)
+    if step == 0:
+        return avoidance_sum(q, R, h, r, grad_sum, nearest, close, True, threads)
+    return avoidance_sum_sparse(q, R, h, r, grad_sum, nearest, close, lonely, threads)
+
+
+@njit_leaf
+def _mark_lonely(q, q_start, nearest_start, reach, lonely):
+    """Mark the agents that can have nobody within ``reach``: a pair's distance has changed since
+    ``q_start`` by at most the two agents' displacements, so agent i, nearest ``nearest_start[i]``
+    to another at the start, is alone within reach while that exceeds ``reach + |dq_i| + max_j
+    |dq_j|`` (with ``SLACK`` for rounding)."""
+    N, n = q.shape
+    farthest = 0.0  # the largest displacement (squared first)
+    for i in range(N):
+        d = 0.0
+        for k in range(n):
+            d += (q[i, k] - q_start[i, k]) ** 2
+        farthest = max(farthest, d)
+    farthest = math.sqrt(farthest)
+    for i in range(N):
+        d = 0.0
+        for k in range(n):
+            d += (q[i, k] - q_start[i, k]) ** 2
+        lonely[i] = nearest_start[i] > (reach + math.sqrt(d) + farthest) * (1.0 + SLACK)
 
 
 #: Agent i's work vectors in one step of :func:`advance`, each (n,), named by what they hold:

@@ -74,16 +74,21 @@ def avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far=True):
 
 
 @njit(cache=True)
-def avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, far=True):
+def avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, far=True, lonely=None):
     """:func:`avoidance_sum` over the cell list ``grid`` (:func:`lagav_env.neighbors.build_grid` of
     radius ``>= max(R, r)``): the pairs within R are summed in the all-pairs loop's order, so the
-    results are bitwise those of :func:`avoidance_sum_pairs`."""
+    results are bitwise those of :func:`avoidance_sum_pairs`. Agents marked in ``lonely`` (N,), which
+    the caller knows to have nobody within ``max(R, r)``, are not searched (without ``far`` only)."""
     N = q.shape[0]
     grad_sum[:] = 0.0
     cand = np.empty(N, dtype=np.int64)
     later = np.empty(N, dtype=np.int64)
     pair_sum = 0.0
     for i in range(N):
+        if lonely is not None and lonely[i]:
+            nearest[i] = math.inf
+            close[i] = 0
+            continue
         m, nearest_i, close_i = _scan_block(q, i, R, r, grid, far, cand, later, True)
         nearest[i] = nearest_i
         close[i] = close_i
@@ -96,23 +101,29 @@ def avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, far=True):
 
 
 @njit(cache=True, parallel=True)
-def avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far, threads):
+def avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far, threads, lonely=None):
     """:func:`avoidance_sum_cells` with the agents split into ``threads`` runs of consecutive
     indices, one per thread. Each agent sums its own gradient over all its neighbours in ascending
     order (the order in which :func:`avoidance_sum_pairs` adds to it: ``q_j - q_i = -(q_i - q_j)``
     exactly) and its row of the pair sum; the rows are added in order afterwards. Same bits, and
-    each pair's eq. (11) factor is computed twice, once by each agent."""
+    each pair's eq. (11) factor is computed twice, once by each agent. ``lonely``: as in
+    :func:`avoidance_sum_cells`."""
     N, n = q.shape
     rows = np.empty(N)
     for c in prange(threads):
         cand = np.empty(N, dtype=np.int64)
         found = np.empty(N, dtype=np.int64)
         for i in range(c * N // threads, (c + 1) * N // threads):
+            for k in range(n):
+                grad_sum[i, k] = 0.0
+            rows[i] = 0.0
+            if lonely is not None and lonely[i]:
+                nearest[i] = math.inf
+                close[i] = 0
+                continue
             m, nearest_i, close_i = _scan_block(q, i, R, r, grid, far, cand, found, False)
             nearest[i] = nearest_i
             close[i] = close_i
-            for k in range(n):
-                grad_sum[i, k] = 0.0
             row = 0.0
             for a in range(m):
                 j = found[a]
@@ -127,6 +138,16 @@ def avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far, thre
     for i in range(N):
         pair_sum += rows[i]
     return pair_sum
+
+
+@njit(cache=True)
+def avoidance_sum_sparse(q, R, h, r, grad_sum, nearest, close, lonely, threads=1):
+    """:func:`avoidance_sum` without ``far`` on the cell list, the agents marked in ``lonely`` (known
+    to have nobody within ``max(R, r)``) not searched: the same bits."""
+    grid = grid_for(q, max(R, r))
+    if threads > 1:
+        return avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, False, threads, lonely)
+    return avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, False, lonely)
 
 
 @njit(cache=True)

@@ -183,15 +183,18 @@ def test_within_lists_the_neighbours_ascending(seed, N, n, layout):
             np.testing.assert_array_equal(out[:m], np.flatnonzero(d[i] < R))
 
 
-@pytest.mark.parametrize("N", [12, 200])  # the all-pairs loop and the cell list
-def test_a_calls_nearest_is_every_steps_below_R_and_the_end_states_beyond(N):
+@pytest.mark.parametrize(
+    ("N", "speed"), [(12, 2.0), (200, 2.0), (200, 60.0)]
+)  # all pairs; the cell list with a pair list; too fast for one: the lonely agents skipped
+def test_a_calls_nearest_is_every_steps_below_R_and_the_end_states_beyond(N, speed):
     """The kernel's per-agent ``NEAREST`` over a call of 10 steps: the least distance below
     ``max(R, r)`` over the states the call moves through, and at least the end state's at any range."""
     rng = np.random.default_rng(N)
     params = lagav_env.parallel_env("random", N=N).scenario.params
     side = 1.6 * params.R * np.sqrt(N)
     q0 = rng.uniform(-side / 2, side / 2, (N, 2))
-    state = SwarmState(q0.copy(), rng.normal(0.0, 2.0, (N, 2)), q0.copy(), 0.0)
+    state = SwarmState(q0.copy(), rng.normal(0.0, speed, (N, 2)), q0.copy(), 0.0)
+    assert pair_list_pays(state.v, 0.01, max(params.R, params.r)) == (speed < 10)
     cfg, dt, force = kernel_config(params, mode=MODE_FORCE), 0.01, rng.normal(0.0, 5.0, (N, 2))
     expected = np.full(N, np.inf)
     walk = state.copy()
@@ -207,8 +210,10 @@ def test_a_calls_nearest_is_every_steps_below_R_and_the_end_states_beyond(N):
     assert np.isfinite(expected).all() and (expected >= params.R).any()  # both kinds of agent occur
 
 
-@pytest.mark.parametrize("push", [5.0, 3000.0])  # the list rebuilt; the swarm outruns it mid-call
-def test_a_call_that_outgrows_its_pair_list_steps_as_one_step_calls(push):
+@pytest.mark.parametrize(
+    ("push", "speed"), [(5.0, 15.0), (3000.0, 15.0), (5.0, 100.0)]
+)  # the list rebuilt; the swarm outruns it mid-call; too fast for a list, the lonely agents skipped
+def test_a_call_that_outgrows_its_pair_list_steps_as_one_step_calls(push, speed):
     """Agents crowded inside R under the additive filter, slow enough at the start for a pair list,
     then several skins in a call of 40 steps (or, pushed hard, too fast for the list within a few
     steps): one call steps exactly as 40 calls of one step, each of which searches its pairs afresh."""
@@ -217,11 +222,14 @@ def test_a_call_that_outgrows_its_pair_list_steps_as_one_step_calls(push):
     params = lagav_env.parallel_env("random", N=N).scenario.params
     q0 = rng.uniform(-2 * params.R, 2 * params.R, (N, 2)) * np.sqrt(N) / 4
     v0 = rng.normal(0.0, 5.0, (N, 2))
-    v0 *= np.minimum(1.0, 15.0 / np.linalg.norm(v0, axis=1, keepdims=True))
+    v0 *= np.minimum(1.0, speed / np.linalg.norm(v0, axis=1, keepdims=True))
+    if speed > 15:  # half of them at rest, the others crossing them at the speed
+        v0 *= speed / np.linalg.norm(v0, axis=1, keepdims=True)
+        v0[: N // 2] = 0.0
     state = SwarmState(q0.copy(), v0, q0.copy(), 0.0)
     # additive: u = u_ext + u^a - kappa q', so a pair the list missed would change the motion
     cfg, dt, force = kernel_config(params, mode=MODE_ADDITIVE), 0.01, rng.normal(0.0, push, (N, 2))
-    assert pair_list_pays(state.v, dt, max(params.R, params.r))
+    assert pair_list_pays(state.v, dt, max(params.R, params.r)) == (speed <= 15)
     walk = state.copy()
     for _ in range(40):
         run_steps(params, walk, dt, 1, Diagnostics(N), cfg, u_ext=force)
