@@ -4,8 +4,10 @@ The all-pairs loops cost ``O(N^2)`` and are the faster path for small swarms. Th
 the agents (a counting sort, ``O(N + cells)``) into a uniform grid over their bounding box whose
 cells are cubes of side ``s >= (1 + SLACK) R``; every agent within ``R`` of agent i then lies in the
 ``3^n`` block of cells around i's cell, so a round of radius queries costs ``O(N)`` at bounded
-density. The grid has at most ``CELLS_PER_AGENT N + 8`` cells (a sparse or huge swarm gets wider
-cells), so its memory and build stay ``O(N)``. Cells keep their agents in ascending index order.
+density. The box of cells has at most ``CELLS_PER_AGENT N + 8`` cells, so its memory and build stay
+``O(N)``; a swarm spread wider gets wider cells, or, for queries within the radius, keeps cells of
+side ``s`` in a hash table of ``HASH_SLOTS_PER_AGENT N`` or more slots (:func:`build_grid`). Cells
+keep their agents in ascending index order.
 
 Exactness. A query returns the same agents, and the same distance bits (``sqrt`` of the summed
 squared coordinate differences), as the all-pairs loop; callers that sum over neighbours sort them
