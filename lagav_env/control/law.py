@@ -143,8 +143,11 @@ def avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far, thre
 @njit(cache=True)
 def avoidance_sum_sparse(q, R, h, r, grad_sum, nearest, close, lonely, threads=1):
     """:func:`avoidance_sum` without ``far`` on the cell list, the agents marked in ``lonely`` (known
-    to have nobody within ``max(R, r)``) not searched: the same bits."""
+    to have nobody within ``max(R, r)``) not searched: the same bits (all pairs, where the grid
+    cannot be built)."""
     grid = grid_for(q, max(R, r))
+    if grid[1] <= 0.0:
+        return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, False)
     if threads > 1:
         return avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, False, threads, lonely)
     return avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, False, lonely)

@@ -303,3 +303,18 @@ def test_sort_ascending_sorts_the_prefix_in_place(m):
     repeated = np.repeat(np.arange(m // 2 + 1), 2)[:m][::-1].copy()
     sort_ascending(repeated, m)
     np.testing.assert_array_equal(repeated, np.sort(repeated))
+
+
+def test_a_swarm_whose_state_stops_being_finite_steps_without_the_cell_list():
+    """An agent at infinite speed leaves the steps after the first without a grid (its coordinate is
+    infinite): they fall back to all pairs instead of reading a grid that is not there."""
+    N = 200
+    rng = np.random.default_rng(2)
+    params = lagav_env.parallel_env("random", N=N).scenario.params
+    q0 = rng.uniform(-40 * params.R, 40 * params.R, (N, 2))
+    state = SwarmState(q0.copy(), rng.normal(0.0, 100.0, (N, 2)), q0.copy(), 0.0)
+    state.v[3] = np.inf
+    cfg = kernel_config(params, mode=MODE_FORCE)
+    with np.errstate(all="ignore"):
+        run_steps(params, state, 0.01, 10, Diagnostics(N), cfg, u_ext=np.zeros((N, 2)))
+    assert not np.isfinite(state.q[3]).any() and np.isfinite(np.delete(state.q, 3, axis=0)).all()
