@@ -57,16 +57,17 @@ def _run(params, cfg, state, goal, u_ext, threads):
 
 
 @pytest.mark.parametrize(
-    ("shield", "mode"),
+    ("shield", "mode", "speed"),
     [
-        ("setpoint", MODE_LAW),
-        ("tank", MODE_TANK),
-        ("additive", MODE_ADDITIVE),
-        ("cbf", MODE_CBF),
-        (None, MODE_FORCE),
+        ("setpoint", MODE_LAW, 1.0),
+        ("tank", MODE_TANK, 1.0),
+        ("additive", MODE_ADDITIVE, 1.0),
+        ("additive", MODE_ADDITIVE, 100.0),  # too fast for a pair list: lonely agents skipped
+        ("cbf", MODE_CBF, 1.0),
+        (None, MODE_FORCE, 1.0),
     ],
 )
-def test_a_swarm_on_threads_steps_as_on_one(shield, mode):
+def test_a_swarm_on_threads_steps_as_on_one(shield, mode, speed):
     """Every mode's step (the law with its banked set-points, the tank, the additive filter, the
     CBF-QP, a held force), 120 agents crowded so that many pairs interact: threads change no bit."""
     env = lagav_env.parallel_env("random", N=120, shield=shield)
@@ -75,7 +76,7 @@ def test_a_swarm_on_threads_steps_as_on_one(shield, mode):
     rng = np.random.default_rng(0)
     state.q *= 0.3  # crowd them (the preset keeps them R apart): pairs inside R and inside r
     state.qo[:] = state.q
-    state.v[:] = rng.normal(0.0, 1.0, state.v.shape)
+    state.v[:] = rng.normal(0.0, speed, state.v.shape)
     goal = state.q + rng.normal(0.0, 10.0, state.q.shape)
     u_ext = rng.normal(0.0, 1.0, state.q.shape) * params.column("mu")[:, None]
     cfg = kernel_config(params, mode=mode)
