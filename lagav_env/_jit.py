@@ -29,6 +29,7 @@ PARALLEL_MIN_SWARMS = 64
 #: steps over numba's threads when it is stepped alone (:func:`lagav_env.sim.agent_threads`): two
 #: parallel regions per kernel step. Measured on the idle 2-core machine (random preset, 2 threads
 #: against 1): the pair terms 0.6x at N = 100, 1.0x at 250, 1.7x at 500; the agents' steps 0.6x,
-#: 1.1x, 1.4x. On the hashed cell list, a whole call of 10 kernel steps of the dispersing random
-#: swarm: 1.08x at N = 250, 1.17x at 500, 1.27x at 1,000, 1.37x at 2,000.
+#: 1.1x, 1.4x. On the hashed cell list (before the skip of lonely agents), a whole call of 10
+#: kernel steps of the dispersing random swarm: 1.08x at N = 250, 1.17x at 500, 1.27x at 1,000,
+#: 1.37x at 2,000.
 PARALLEL_MIN_AGENTS = 500
