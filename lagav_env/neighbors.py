@@ -111,9 +111,10 @@ def build_grid(q, R, hashed=False):
     grid's corner and ``reach = s / (1 + SLACK)``. The box of cells is capped at
     ``CELLS_PER_AGENT N + 8`` cells; a swarm spread wider (a few agents far out, or a swarm that
     disperses) gets wider cells, or with ``hashed`` keeps cells of side ``(1 + SLACK) R`` in a hash
-    table of ``mask + 1 >= 2 N`` slots (``mask`` 0: the box itself). A hashed grid serves queries
-    within its reach (:func:`gather` at ``k = 1``); the ring search of :func:`ring_nearest` takes
-    the box, whose rings stay few however far apart the agents are. Returns
+    table of ``mask + 1 >= HASH_SLOTS_PER_AGENT N`` slots (``mask`` 0: the box itself). A hashed
+    grid serves queries within its reach (:func:`gather` at ``k = 1``); the ring search of
+    :func:`ring_nearest` takes the box, whose rings stay few however far apart the agents are.
+    Returns
     :func:`empty_grid` (reach 0) when a coordinate or the extent is not finite, ``R`` is not in
     ``(0, inf)`` or ``n > 3``.
     """
@@ -372,15 +373,20 @@ def pair_list(q, c):
 
 
 @njit_leaf
+def moved_sq(q, q_ref, i):
+    """``||q_i - q_ref_i||^2``: how far agent i has moved since ``q_ref``, squared."""
+    d = 0.0
+    for k in range(q.shape[1]):
+        d += (q[i, k] - q_ref[i, k]) ** 2
+    return d
+
+
+@njit_leaf
 def outgrown(q, pairs, c):
     """Whether some agent is more than ``SKIN c / 2`` from where :func:`pair_list` ``pairs`` was
     built (then the list may miss a pair within ``c``)."""
-    q_ref = pairs[3]
     bound = (0.5 * SKIN * c) ** 2
     for i in range(q.shape[0]):
-        d = 0.0
-        for k in range(q.shape[1]):
-            d += (q[i, k] - q_ref[i, k]) ** 2
-        if d > bound:
+        if moved_sq(q, pairs[3], i) > bound:
             return True
     return False

@@ -69,6 +69,7 @@ from lagav_env.control.setpoint import (
 from lagav_env.neighbors import (
     LIST_MIN_STEPS,
     SLACK,
+    moved_sq,
     no_pair_list,
     outgrown,
     pair_list,
@@ -400,19 +401,13 @@ def _mark_lonely(q, q_start, nearest_start, reach, lonely):
     ``q_start`` by at most the two agents' displacements, so agent i, nearest ``nearest_start[i]``
     to another at the start, is alone within reach while that exceeds ``reach + |dq_i| + max_j
     |dq_j|`` (with ``SLACK`` for rounding)."""
-    N, n = q.shape
-    farthest = 0.0  # the largest displacement (squared first)
+    N = q.shape[0]
+    farthest = 0.0
     for i in range(N):
-        d = 0.0
-        for k in range(n):
-            d += (q[i, k] - q_start[i, k]) ** 2
-        farthest = max(farthest, d)
+        farthest = max(farthest, moved_sq(q, q_start, i))
     farthest = math.sqrt(farthest)
     for i in range(N):
-        d = 0.0
-        for k in range(n):
-            d += (q[i, k] - q_start[i, k]) ** 2
-        lonely[i] = nearest_start[i] > (reach + math.sqrt(d) + farthest) * (1.0 + SLACK)
+        lonely[i] = nearest_start[i] > (reach + math.sqrt(moved_sq(q, q_start, i)) + farthest) * (1.0 + SLACK)
 
 
 #: Agent i's work vectors in one step of :func:`advance`, each (n,), named by what they hold:
