@@ -421,14 +421,15 @@ Scratch = namedtuple("Scratch", "force objective policy total acc dv free old ta
 
 @njit(cache=True)
 def scratch_for(n):
-    """A :data:`Scratch` for vehicles in ``n`` dimensions."""
+    """A :data:`Scratch` for vehicles in ``n`` dimensions: rows of one allocation."""
+    rows = np.empty((13, n))
     return Scratch(
-        np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-        np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((2, n)),
+        rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7], rows[8], rows[9], rows[10],
+        rows[11:13],
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit_leaf
 def _step_agents(
     lo, hi, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau, u_cbf, qp_status, ag,
     cfg, dt, counts, window, w,

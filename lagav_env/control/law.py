@@ -19,7 +19,7 @@ from numba import njit, prange
 from lagav_env._jit import njit_leaf
 from lagav_env.control.avoidance import avoidance_scale, avoidance_value
 from lagav_env.control.objective import objective_scale, objective_value
-from lagav_env.neighbors import distance, gather, grid_for, ring_nearest, sort_ascending
+from lagav_env.neighbors import distance, gather, grid_for, ring_nearest, sort_ascending, use_cells
 from lagav_env.vehicles import kinetic_energy
 
 
@@ -37,6 +37,8 @@ def avoidance_sum(q, R, h, r, grad_sum, nearest, close, far=True, threads=1):
     all-pairs loop by swarm size (:mod:`lagav_env.neighbors`), on the cell list spread over
     ``threads`` threads when ``threads > 1``; every path gives the same bits.
     """
+    if not use_cells(q.shape[0], q.shape[1]):
+        return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far)
     grid = grid_for(q, max(R, r), not far)  # the ring search of far takes the box
     if grid[1] > 0.0:
         if threads > 1:
