@@ -62,12 +62,19 @@ def use_cells(N, n):
 
 
 @njit_leaf
-def distance(q, i, j):
-    """``||q_i - q_j||`` summed in coordinate order, as every pair loop of the kernel computes it."""
+def distance_sq(q, i, j):
+    """``||q_i - q_j||^2`` summed in coordinate order."""
     d = 0.0
     for k in range(q.shape[1]):
         d += (q[i, k] - q[j, k]) ** 2
-    return math.sqrt(d)
+    return d
+
+
+@njit_leaf
+def distance(q, i, j):
+    """``||q_i - q_j||``, the square root of :func:`distance_sq`, as every pair loop of the kernel
+    computes it."""
+    return math.sqrt(distance_sq(q, i, j))
 
 
 @njit(cache=True)

@@ -180,7 +180,7 @@ def tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt):
     return -c / b  # f(0) <= 0 < f(1) and f linear: b > 0
 
 
-@njit(cache=True)
+@njit_leaf
 def _swarm_energy(q, v, store, ag, pair_sum):
     """``W = V^a + sum_i (T_i + q_i'^T M_i q_i' / (2 mubar_i))`` of the tank shield, given ``V^a``."""
     W = pair_sum

@@ -19,7 +19,15 @@ from numba import njit, prange
 from lagav_env._jit import njit_leaf
 from lagav_env.control.avoidance import avoidance_scale, avoidance_value
 from lagav_env.control.objective import objective_scale, objective_value
-from lagav_env.neighbors import distance, gather, grid_for, ring_nearest, sort_ascending, use_cells
+from lagav_env.neighbors import (
+    distance,
+    distance_sq,
+    gather,
+    grid_for,
+    ring_nearest,
+    sort_ascending,
+    use_cells,
+)
 from lagav_env.vehicles import kinetic_energy
 
 
@@ -47,31 +55,39 @@ def avoidance_sum(q, R, h, r, grad_sum, nearest, close, far=True, threads=1):
     return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far)
 
 
-@njit(cache=True)
+@njit_leaf
 def avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far=True):
-    """:func:`avoidance_sum` by the all-pairs loop: pairs ``i < j`` in lexicographic order."""
+    """:func:`avoidance_sum` by the all-pairs loop: pairs ``i < j`` in lexicographic order.
+
+    A pair takes its square root only when its squared distance can be within ``max(R, r)``
+    (with a relative slack of ``1e-9`` for rounding); ``nearest`` keeps the smallest squared
+    distances and takes their roots at the end: ``sqrt`` is correctly rounded and monotone, so
+    ``sqrt(min d^2) = min sqrt(d^2)``, the same bits as the root of every pair."""
     N = q.shape[0]
     grad_sum[:] = 0.0
     nearest[:] = math.inf
     close[:] = 0
+    reach = max(R, r)
+    near_sq = (reach * (1.0 + 1e-9)) ** 2
     pair_sum = 0.0
     for i in range(N):
         row = 0.0
         for j in range(i + 1, N):
-            d = distance(q, i, j)
-            nearest[i] = min(nearest[i], d)
-            nearest[j] = min(nearest[j], d)
-            if d <= r:
-                close[i] += 1
-                close[j] += 1
-            if d < R:
-                row += _add_pair(q, i, j, d, R, h, grad_sum)
+            d_sq = distance_sq(q, i, j)
+            nearest[i] = min(nearest[i], d_sq)
+            nearest[j] = min(nearest[j], d_sq)
+            if d_sq <= near_sq:
+                d = math.sqrt(d_sq)
+                if d <= r:
+                    close[i] += 1
+                    close[j] += 1
+                if d < R:
+                    row += _add_pair(q, i, j, d, R, h, grad_sum)
         pair_sum += row
-    if not far:
-        reach = max(R, r)
-        for i in range(N):
-            if nearest[i] >= reach:
-                nearest[i] = math.inf
+    for i in range(N):
+        nearest[i] = math.sqrt(nearest[i])
+        if not far and nearest[i] >= reach:
+            nearest[i] = math.inf
     return pair_sum
 
 
