@@ -104,24 +104,14 @@ def mass_times(kind, vp, q, i, x, out):
 
 @njit_leaf
 def acceleration(kind, vp, q, v, i, u, out):
-    """Forward dynamics of eq. (1) for agent ``i``: ``out = M^{-1} (u - C q_i') q_i'`` (``u`` of length n).
-
-    The double integrator's ``u / m`` is written here, small enough for the compiler to inline into
-    the kernel's loops; the terrain's is a call (:func:`_terrain_acceleration`)."""
-    if kind == DOUBLE_INTEGRATOR:
-        m = vp[i, 0]
-        for k in range(q.shape[1]):
-            out[k] = u[k] / m
-    else:
-        _terrain_acceleration(vp, q, v, i, u, out)
-
-
-@njit_leaf
-def _terrain_acceleration(vp, q, v, i, u, out):
-    """:func:`acceleration` on the terrain: ``w = u - C q' = u - m g (q'^T H q')``, then
-    ``M^{-1} w = (w - g (g.w) / (1 + |g|^2)) / m`` (Sherman-Morrison)."""
+    """Forward dynamics of eq. (1) for agent ``i``: ``out = M^{-1} (u - C q_i') q_i'`` (``u`` of length n)."""
     m = vp[i, 0]
     n = q.shape[1]
+    if kind == DOUBLE_INTEGRATOR:
+        for k in range(n):
+            out[k] = u[k] / m
+        return
+    # w = u - C q' = u - m g (q'^T H q'); M^{-1} w = (w - g (g.w) / (1 + |g|^2)) / m (Sherman-Morrison)
     vHv = 0.0
     gg = 0.0
     for k in range(n):
