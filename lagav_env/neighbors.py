@@ -121,9 +121,8 @@ def build_grid(q, R, hashed=False):
     table of ``mask + 1 >= HASH_SLOTS_PER_AGENT N`` slots (``mask`` 0: the box itself). A hashed
     grid serves queries within its reach (:func:`gather` at ``k = 1``); the ring search of
     :func:`ring_nearest` takes the box, whose rings stay few however far apart the agents are.
-    Returns
-    :func:`empty_grid` (reach 0) when a coordinate or the extent is not finite, ``R`` is not in
-    ``(0, inf)`` or ``n > 3``.
+    Returns :func:`empty_grid` (reach 0) when a coordinate or the extent is not finite, ``R`` is
+    not in ``(0, inf)`` or ``n > 3``.
     """
     N, n = q.shape
     if not (0.0 < R < math.inf) or n > 3 or N == 0:
