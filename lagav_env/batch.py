@@ -45,9 +45,9 @@ from gymnasium.utils import seeding
 from lagav_env import checks
 from lagav_env.control.faults import PERFECT, is_perfect
 from lagav_env.control.law import avoidance_sum
-from lagav_env.episode import cap_actions, episode_spec, observations, rewards
+from lagav_env.episode import cap_actions, episode_spec, goal_distances, observations, rewards
 from lagav_env.scenario import Scenario
-from lagav_env.sensing import ObservationLayout, base_layout, sense_swarms
+from lagav_env.sensing import BASE_FIELDS, ObservationLayout, base_layout, observe_swarms, sense_swarms
 from lagav_env.shield_modes import SHIELD_MODES
 from lagav_env.shielding import (
     CertificateWarning,
@@ -154,9 +154,12 @@ class SwarmBatch:
         self._goal_dist = np.zeros((B, N))
         self._reached = np.zeros((B, N), dtype=bool)
         self._in_range = np.zeros((B, N), dtype=np.int64)
-        # the sensed slots of every swarm, rewritten by each observation of them all: fresh arrays of
-        # this size each step cost page faults, several times the sensing itself at N = 5,000
-        self._slots = np.empty((B, N, K, n)), np.empty((B, N, K, n)), np.empty((B, N, K))
+        self._every_swarm = np.arange(B)
+        self._starts = self.layout.starts(BASE_FIELDS)  # where observe_swarms writes the base fields
+        # an imperfect sensor's slots of every swarm, rewritten by each observation of them all: fresh
+        # arrays of this size each step cost page faults, several times the sensing itself at N = 5,000
+        if spec.obs_noise or spec.obs_dropout:
+            self._slots = np.empty((B, N, K, n)), np.empty((B, N, K, n)), np.empty((B, N, K))
         self._zeros = np.zeros((B, N, n))
         self._final_obs = np.zeros((B, N, self.layout.size), dtype=np.float32)
         self._moving = np.zeros(B, dtype=bool)
@@ -223,7 +226,7 @@ class SwarmBatch:
         self._update_goals()
         requested = window[..., MAX_RATIO].copy()
         cost = window[..., MAX_CLOSE].astype(np.int64)
-        dist = np.linalg.norm(self.goals - self.q, axis=-1)
+        dist = goal_distances(self.goals, self.q)
         arrived = dist <= self._episode.arrival_tolerance
         newly = arrived & ~self._reached
         self._reached |= arrived
@@ -303,7 +306,7 @@ class SwarmBatch:
         self.diag[b], self.counts[b], self.window[b] = self._diag0, 0, self._window0
         self.goals[b] = scenario.goal(0.0)
         self._moving[b] = scenario.moving_goals
-        self._goal_dist[b] = np.linalg.norm(self.goals[b] - self.q[b], axis=-1)
+        self._goal_dist[b] = goal_distances(self.goals[b], self.q[b])
         self._reached[b] = self._goal_dist[b] <= self._episode.arrival_tolerance
         if self.shielding is not None:
             self._certify(b, scenario)
@@ -385,40 +388,35 @@ class SwarmBatch:
             raise ValueError(f"actions must be numeric, got dtype {a.dtype}")
         if a.shape != shape:
             raise ValueError(f"actions must have shape {shape} (swarms, agents, dimensions), got {a.shape}")
-        a = a.astype(np.float64)
-        bad = ~np.isfinite(a)
-        if bad.any():
-            b, i, _ = np.argwhere(bad)[0]
+        capped, bad = cap_actions(a)
+        if bad >= 0:
+            b, i = divmod(bad, self.N)
             raise ValueError(f"action of agent {i} in swarm {b} must be finite, got {a[b, i]!r}")
-        return cap_actions(a)
+        return capped
 
     def _observe(self, swarms: np.ndarray | None = None) -> np.ndarray:
         """Observations (len(swarms), N, D) of the swarms indexed by ``swarms`` (default all); each
         swarm's sensor imperfections are drawn from its own generator."""
-        rows = slice(None) if swarms is None else swarms  # all swarms: views, no copies
-        q, v = self.q[rows], self.v[rows]
-        offset = self.goals[rows] - q
-        m, N, K, n = q.shape[0], self.N, self.K, self.n
-        if swarms is None:
-            rel_pos, rel_vel, mask = self._slots
-            sense_swarms(q, v, self.params.R, rel_pos, rel_vel, mask, self._in_range)
-        else:
-            rel_pos, rel_vel, mask = np.empty((m, N, K, n)), np.empty((m, N, K, n)), np.empty((m, N, K))
-            in_range = np.empty((m, N), dtype=np.int64)
-            sense_swarms(q, v, self.params.R, rel_pos, rel_vel, mask, in_range)
-            self._in_range[rows] = in_range
+        rows = self._every_swarm if swarms is None else np.asarray(swarms, dtype=np.int64)
+        m = rows.shape[0]
+        out = np.empty((m, self.N, self.layout.size), dtype=np.float32)
         R, noise, dropout = self.params.R, self._episode.obs_noise, self._episode.obs_dropout
-        if noise == 0 and dropout == 0:  # nothing drawn: one call for them all
-            out = observations(self._base_layout, offset, v, rel_pos, rel_vel, mask, None, R, 0.0, 0.0)
+        if noise == 0 and dropout == 0:  # nothing drawn: straight into the vectors
+            observe_swarms(self.goals, self.q, self.v, R, self.K, rows, self._starts, out, self._in_range)
         else:
-            out = np.empty((m, N, self._base_layout.size), dtype=np.float32)
-            for k, b in enumerate(range(self.num_envs) if swarms is None else swarms):
-                parts = offset[k], v[k], rel_pos[k], rel_vel[k], mask[k]
-                out[k] = observations(self._base_layout, *parts, self._rngs[b], R, noise, dropout)
+            base = self._base_layout.size
+            rel_pos, rel_vel, mask = (x[:m] for x in self._slots)
+            in_range = np.empty((m, self.N), dtype=np.int64)
+            sense_swarms(self.q[rows], self.v[rows], R, rel_pos, rel_vel, mask, in_range)
+            self._in_range[rows] = in_range
+            for k, b in enumerate(rows):
+                parts = self.goals[b] - self.q[b], self.v[b], rel_pos[k], rel_vel[k], mask[k]
+                out[k, :, :base] = observations(self._base_layout, *parts, self._rngs[b], R, noise, dropout)
         if self.shielding is None or not self.shielding.extra_fields:
             return out
+        q, v = self.q[rows], self.v[rows]
         extra = extra_observation(self.shielding, q, self.qo[rows], self.store[rows], self.store_cap[rows])
-        out = np.concatenate([out, extra.astype(np.float32)], axis=-1)
+        out[..., self._base_layout.size :] = extra
         if self.shielding.spec.certified:  # only these bound the speeds
             fast = np.abs(v).max(initial=0.0) > self.observation_bounds["velocity"][1]
             if fast or noise > 0:

@@ -12,9 +12,9 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from lagav_env.control.law import avoidance_sum
-from lagav_env.episode import cap_actions, episode_spec, observations, rewards
+from lagav_env.episode import cap_actions, episode_spec, goal_distances, observations, rewards
 from lagav_env.scenario import Scenario
-from lagav_env.sensing import ObservationLayout, base_layout, sense_neighbors
+from lagav_env.sensing import BASE_FIELDS, ObservationLayout, base_layout, observe_swarms, sense_neighbors
 from lagav_env.sim import run_steps
 from lagav_env.state import (
     MAX_CLOSE,
@@ -26,6 +26,9 @@ from lagav_env.state import (
     kernel_config,
     store_fill,
 )
+
+#: The swarm index of :func:`~lagav_env.sensing.observe_swarms` for the one swarm an env steps.
+_ONE_SWARM = np.zeros(1, dtype=np.int64)
 
 
 class LagavParallelEnv(ParallelEnv):
@@ -177,6 +180,7 @@ class LagavParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self.num_steps = 0
         self._layout = base_layout(self.n, self.K)
+        self._starts = self._layout.starts(BASE_FIELDS)
         R = params.R
         #: Field -> (low, high) of every entry, where the physics bounds it (the rest is unbounded).
         self.observation_bounds = {"neighbors_pos": (-R, R), "neighbors_mask": (0.0, 1.0)}
@@ -359,7 +363,7 @@ class LagavParallelEnv(ParallelEnv):
             raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}") from None
 
     def _goal_distances(self) -> np.ndarray:
-        return np.linalg.norm(self.scenario.goal(self._state.t) - self._state.q, axis=1)
+        return goal_distances(self.scenario.goal(self._state.t), self._state.q)
 
     def _stack_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
         """The live episode's action dict as an (N, n) array, every entry checked (see Action Space)."""
@@ -390,16 +394,25 @@ class LagavParallelEnv(ParallelEnv):
             if a.shape != (self.n,):
                 raise ValueError(f"action of {agent} must have shape ({self.n},), got {a.shape}")
             raw[self.agent_name_mapping[agent]] = a
-        if not np.isfinite(raw).all():
-            bad = self.possible_agents[int(np.argwhere(~np.isfinite(raw))[0, 0])]
-            raise ValueError(f"action of {bad} must be finite, got {actions[bad]!r}")
-        return cap_actions(raw)
+        capped, bad = cap_actions(raw)
+        if bad >= 0:
+            agent = self.possible_agents[bad]
+            raise ValueError(f"action of {agent} must be finite, got {actions[agent]!r}")
+        return capped
 
     def _observe(self) -> dict[str, np.ndarray]:
         q, v = self._state.q, self._state.v
-        rel_pos, rel_vel, mask = self._slots  # rewritten by every observation (see SwarmBatch._slots)
-        self._in_range = sense_neighbors(q, v, self.scenario.params.R, rel_pos, rel_vel, mask)
-        goal_offset = self.scenario.goal(self._state.t) - q
-        obs = observations(self._layout, goal_offset, v, rel_pos, rel_vel, mask, self.np_random,
-                           self.scenario.params.R, self.obs_noise, self.obs_dropout)  # fmt: skip
+        goal, R = self.scenario.goal(self._state.t), self.scenario.params.R
+        if self.obs_noise == 0 and self.obs_dropout == 0:  # nothing drawn: straight into the vectors
+            obs = np.empty((1, self.N, self._layout.size), dtype=np.float32)
+            in_range = np.empty((1, self.N), dtype=np.int64)
+            observe_swarms(goal[None], q[None], v[None], R, self.K, _ONE_SWARM, self._starts, obs, in_range)
+            obs, self._in_range = obs[0], in_range[0]
+        else:
+            rel_pos, rel_vel, mask = self._slots  # rewritten by every observation (see SwarmBatch._slots)
+            self._in_range = sense_neighbors(q, v, R, rel_pos, rel_vel, mask)
+            obs = observations(
+                self._layout, goal - q, v, rel_pos, rel_vel, mask, self.np_random, R, self.obs_noise,
+                self.obs_dropout,
+            )  # fmt: skip
         return {a: obs[self.agent_name_mapping[a]] for a in self.agents}

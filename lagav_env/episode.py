@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from lagav_env import checks
 from lagav_env.scenario import Scenario
@@ -135,14 +136,53 @@ def episode_spec(scenario: str | Scenario, kwargs: Mapping[str, Any]) -> Episode
     )
 
 
-def cap_actions(raw: np.ndarray) -> np.ndarray:
-    """``raw`` (..., n) with every action whose largest entry exceeds :data:`ACTION_CAP` shrunk to
-    it along its direction (finite actions assumed)."""
-    peak = np.abs(raw).max(axis=-1, keepdims=True)
-    huge = peak > ACTION_CAP
-    if huge.any():
-        raw = np.where(huge, raw / np.where(huge, peak, 1.0) * ACTION_CAP, raw)
-    return raw
+def cap_actions(raw: np.ndarray) -> tuple[np.ndarray, int]:
+    """``(actions, bad)``: ``raw`` (..., n), any numeric dtype, as float64 with every action whose
+    largest entry exceeds :data:`ACTION_CAP` shrunk to it along its direction, and the index of the
+    first action (in C order over the leading axes) with a non-finite entry, -1 if none (the
+    actions are then not to be used)."""
+    flat = np.ascontiguousarray(raw if raw.dtype in (np.float32, np.float64) else raw.astype(np.float64))
+    out = np.empty(flat.shape, dtype=np.float64)
+    bad = _capped(flat.reshape(-1, raw.shape[-1]), out.reshape(-1, raw.shape[-1]), ACTION_CAP)
+    return out, bad
+
+
+@njit(cache=True)
+def _capped(raw, out, cap):
+    """:func:`cap_actions` over the rows of ``raw`` (rows, n) into ``out``; stops at a non-finite entry."""
+    for r in range(raw.shape[0]):
+        peak = 0.0
+        for k in range(raw.shape[1]):
+            x = float(raw[r, k])
+            if not math.isfinite(x):
+                return r
+            peak = max(peak, abs(x))
+            out[r, k] = x
+        if peak > cap:
+            for k in range(raw.shape[1]):
+                out[r, k] = out[r, k] / peak * cap
+    return -1
+
+
+def goal_distances(goals: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``||q*_i - q_i||`` (..., N) of positions and goals (..., N, n), as ``np.linalg.norm`` over
+    the last axis gives it (the squares summed in order, one root)."""
+    out = np.empty(q.shape[:-1])
+    _distances(
+        np.ascontiguousarray(goals).reshape(-1, q.shape[-1]),
+        np.ascontiguousarray(q).reshape(-1, q.shape[-1]),
+        out.reshape(-1),
+    )
+    return out
+
+
+@njit(cache=True)
+def _distances(goals, q, out):
+    for r in range(q.shape[0]):
+        s = 0.0
+        for k in range(q.shape[1]):
+            s += (goals[r, k] - q[r, k]) ** 2
+        out[r] = math.sqrt(s)
 
 
 def observations(

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange
 
 from lagav_env._jit import PARALLEL_MIN_SWARMS, njit_leaf
-from lagav_env.neighbors import distance, gather, grid_for
+from lagav_env.neighbors import distance_sq, gather, grid_for
 
 
 @njit(cache=True)
@@ -73,27 +73,12 @@ def sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid):
     rel_pos[:] = 0.0
     rel_vel[:] = 0.0
     mask[:] = 0.0
-    in_range = np.zeros(N, dtype=np.int64)
+    in_range = np.empty(N, dtype=np.int64)
     cand = np.empty(N, dtype=np.int64)
     top_d = np.empty(K)
     top_j = np.empty(K, dtype=np.int64)
-    cells = grid[1] >= R
     for i in range(N):
-        if cells:
-            m = gather(grid, i, 1, False, cand)
-        else:
-            m = 0
-            for j in range(N):
-                if j != i:
-                    cand[m] = j
-                    m += 1
-        filled = 0
-        for a in range(m):
-            j = cand[a]
-            d = distance(q, i, j)
-            if d <= R:
-                in_range[i] += 1
-                filled = _keep_nearest(d, j, top_d, top_j, filled)
+        filled, in_range[i] = _nearest_within(q, i, R, grid, cand, top_d, top_j)
         for slot in range(filled):
             j = top_j[slot]
             mask[i, slot] = 1.0
@@ -101,6 +86,81 @@ def sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid):
                 rel_pos[i, slot, k] = q[j, k] - q[i, k]
                 rel_vel[i, slot, k] = v[j, k] - v[i, k]
     return in_range
+
+
+@njit_leaf
+def _nearest_within(q, i, R, grid, cand, top_d, top_j):
+    """Agent i's nearest ``K`` (``top_d``'s length) other agents within ``R`` into ``top_d``,
+    ``top_j``, nearest first, equal distances in index order, over the cell list ``grid`` or all
+    pairs (:func:`sense_neighbors_on`); ``cand``: scratch (N,). Returns ``(filled, count)``: the
+    slots filled and the number of agents within ``R``. A root is taken only where the squared
+    distance can be within ``R`` (``sqrt`` is monotone and correctly rounded: the same ``d <= R``)."""
+    if grid[1] >= R:
+        m = gather(grid, i, 1, False, cand)
+    else:
+        m = 0
+        for j in range(q.shape[0]):
+            if j != i:
+                cand[m] = j
+                m += 1
+    reach_sq = (R * (1.0 + 1e-9)) ** 2
+    filled = 0
+    count = 0
+    for a in range(m):
+        j = cand[a]
+        d_sq = distance_sq(q, i, j)
+        if d_sq <= reach_sq:
+            d = math.sqrt(d_sq)
+            if d <= R:
+                count += 1
+                filled = _keep_nearest(d, j, top_d, top_j, filled)
+    return filled, count
+
+
+@njit(cache=True)
+def _observe_swarm(goal, q, v, R, at, out, in_range, K):
+    """One swarm's base observation fields into ``out`` (N, D) (:func:`observe_swarms`)."""
+    N, n = q.shape
+    grid = grid_for(q, R)
+    cand = np.empty(N, dtype=np.int64)
+    top_d = np.empty(K)
+    top_j = np.empty(K, dtype=np.int64)
+    goal_at, vel_at, pos_at, rel_vel_at, mask_at = at[0], at[1], at[2], at[3], at[4]
+    for i in range(N):
+        filled, in_range[i] = _nearest_within(q, i, R, grid, cand, top_d, top_j)
+        row = out[i]
+        for k in range(n):
+            row[goal_at + k] = goal[i, k] - q[i, k]
+            row[vel_at + k] = v[i, k]
+        for slot in range(K):
+            row[mask_at + slot] = 1.0 if slot < filled else 0.0
+            for k in range(n):
+                if slot < filled:
+                    j = top_j[slot]
+                    row[pos_at + slot * n + k] = q[j, k] - q[i, k]
+                    row[rel_vel_at + slot * n + k] = v[j, k] - v[i, k]
+                else:
+                    row[pos_at + slot * n + k] = 0.0
+                    row[rel_vel_at + slot * n + k] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def observe_swarms(goals, q, v, R, K, rows, at, out, in_range):
+    """The perfect sensor's observations, written straight into the float32 vectors: for swarm
+    ``b = rows[k]`` of ``goals``, ``q``, ``v`` (B, N, n), ``out[k]`` (N, D) gets the goal offsets
+    ``q* - q``, the velocities and the ``K`` slots of :func:`sense_neighbors` (positions,
+    velocities, mask), each field at its start ``at`` (5,) in the layout (``D`` may hold more
+    fields after them), and ``in_range[b]`` the counts; the same values as
+    :func:`sense_neighbors` and :meth:`ObservationLayout.flatten`, without the slot arrays between
+    them. Threads from :data:`~lagav_env._jit.PARALLEL_MIN_SWARMS` swarms on."""
+    if rows.shape[0] < PARALLEL_MIN_SWARMS:
+        for k in range(rows.shape[0]):
+            b = rows[k]
+            _observe_swarm(goals[b], q[b], v[b], R, at, out[k], in_range[b], K)
+        return
+    for k in prange(rows.shape[0]):
+        b = rows[k]
+        _observe_swarm(goals[b], q[b], v[b], R, at, out[k], in_range[b], K)
 
 
 @njit_leaf
@@ -160,6 +220,11 @@ class ObservationLayout:
                 low[s], high[s] = limits[name]
         return low, high
 
+    def starts(self, names: tuple[str, ...]) -> np.ndarray:
+        """Where the fields ``names`` start in the flat vector, (len(names),) int64."""
+        slices = self.slices()
+        return np.array([slices[name].start for name in names], dtype=np.int64)
+
     def unflatten(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Field name -> array of the field's shape (views of ``obs``; batched ``(..., size)`` works too)."""
         obs = np.asarray(obs)
@@ -182,14 +247,11 @@ class ObservationLayout:
         return out
 
 
+#: The fields every mode observes, in layout order (the order of :func:`observe_swarms`'s starts).
+BASE_FIELDS = ("goal", "velocity", "neighbors_pos", "neighbors_vel", "neighbors_mask")
+
+
 def base_layout(n: int, K: int) -> ObservationLayout:
-    """The fields every mode has: ``goal`` (q*_i - q_i), ``velocity``, and the K neighbour slots."""
-    return ObservationLayout(
-        (
-            ("goal", (n,)),
-            ("velocity", (n,)),
-            ("neighbors_pos", (K, n)),
-            ("neighbors_vel", (K, n)),
-            ("neighbors_mask", (K,)),
-        )
-    )
+    """The :data:`BASE_FIELDS`: ``goal`` (q*_i - q_i), ``velocity``, and the K neighbour slots."""
+    shapes = ((n,), (n,), (K, n), (K, n), (K,))
+    return ObservationLayout(tuple(zip(BASE_FIELDS, shapes, strict=True)))

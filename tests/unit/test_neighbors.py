@@ -25,7 +25,14 @@ from lagav_env.neighbors import (
     use_cells,
     within,
 )
-from lagav_env.sensing import sense_neighbors, sense_neighbors_on
+from lagav_env.sensing import (
+    BASE_FIELDS,
+    ObservationLayout,
+    base_layout,
+    observe_swarms,
+    sense_neighbors,
+    sense_neighbors_on,
+)
 from lagav_env.sim import run_steps
 from lagav_env.state import (
     MAX_CLOSE,
@@ -168,6 +175,31 @@ def test_sensed_slots_equal_all_pairs(seed, N, n, layout, K):
     dispatched = np.zeros((N, K, n)), np.zeros((N, K, n)), np.zeros((N, K))
     np.testing.assert_array_equal(sense_neighbors(q, v, R, *dispatched), in_range)
     np.testing.assert_array_equal(dispatched[2], mask)
+
+
+@settings(max_examples=40, deadline=None)
+@given(**swarms, K=st.integers(0, 12), swarms_seen=st.lists(st.integers(0, 2), min_size=1, max_size=3))
+def test_observed_vectors_equal_the_sensed_slots_flattened(seed, N, n, layout, K, swarms_seen):
+    """The observation writer gives, for each swarm it is pointed at, bit for bit the float32 vector
+    of the sensed slots flattened in the layout (and their counts); a layout with more fields after
+    the base ones keeps its other entries."""
+    K = min(K, N - 1)
+    q = np.stack([_swarm(seed + b, N, n, layout) for b in range(3)])
+    rng = np.random.default_rng(seed)
+    v, goals = rng.normal(size=q.shape), q + rng.normal(0.0, 10.0, q.shape)
+    layout_ = ObservationLayout((*base_layout(n, K).fields, ("extra", (2,))))
+    rows = np.array(swarms_seen, dtype=np.int64)
+    out = np.full((rows.size, N, layout_.size), 7.0, dtype=np.float32)
+    in_range = np.full((3, N), -1, dtype=np.int64)
+    observe_swarms(goals, q, v, R, K, rows, layout_.starts(BASE_FIELDS), out, in_range)
+    for k, b in enumerate(rows):
+        slots = np.zeros((N, K, n)), np.zeros((N, K, n)), np.zeros((N, K))
+        np.testing.assert_array_equal(in_range[b], sense_neighbors(q[b], v[b], R, *slots))
+        parts = dict(zip(BASE_FIELDS[2:], slots, strict=True), goal=goals[b] - q[b], velocity=v[b])
+        np.testing.assert_array_equal(out[k, :, :-2], base_layout(n, K).flatten(parts))
+        np.testing.assert_array_equal(out[k, :, -2:], 7.0)
+    unseen = np.setdiff1d(np.arange(3), rows)
+    np.testing.assert_array_equal(in_range[unseen], -1)
 
 
 @settings(max_examples=40, deadline=None)
