@@ -17,6 +17,13 @@ from numba import njit
 
 njit_leaf = njit(cache=True, _nrt=False)
 
+#: ``@njit_inline``: a leaf that numba inlines into its compiled callers (``inline="always"``, at
+#: numba's IR level), for the helpers of one agent's step that the kernel's agent loop calls, all
+#: from leaves. LLVM does not inline them (they are too large with their rarely taken branches),
+#: and a call passes every array as its separate fields: a call of ``acceleration`` (five arrays)
+#: cost some 25 ns, against 10 ns for a whole double integrator's step written out.
+njit_inline = njit(cache=True, _nrt=False, inline="always")
+
 #: Batches of fewer swarms than this are stepped by one thread (:func:`lagav_env.sim.advance_batch`,
 #: :func:`lagav_env.sensing.sense_swarms`): starting a parallel region costs tens of microseconds on
 #: an idle machine and up to a scheduler slice, milliseconds, on a busy one (a trainer's own threads

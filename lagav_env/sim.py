@@ -47,7 +47,7 @@ from collections import namedtuple
 import numpy as np
 from numba import get_num_threads, njit, prange
 
-from lagav_env._jit import PARALLEL_MIN_AGENTS, PARALLEL_MIN_SWARMS, njit_leaf
+from lagav_env._jit import PARALLEL_MIN_AGENTS, PARALLEL_MIN_SWARMS, njit_inline, njit_leaf
 from lagav_env.control.cbf import INFEASIBLE, cbf_forces_sensed, qp_scratch
 from lagav_env.control.faults import PERFECT, Sensor, is_perfect, perceived_avoidance, record
 from lagav_env.control.law import (
@@ -110,7 +110,7 @@ def _norm(x):
     return math.sqrt(s)
 
 
-@njit_leaf
+@njit_inline
 def implicit_objective(kind, vp, q, v, qo, i, u, uo, mubar, alpha, beta, dt, acc, z):
     """Backward-Euler objective force of eq. (4) for agent ``i``; updates ``u``, ``uo`` (n,) in place.
 
@@ -143,7 +143,7 @@ def implicit_objective(kind, vp, q, v, qo, i, u, uo, mubar, alpha, beta, dt, acc
     return lands
 
 
-@njit_leaf
+@njit_inline
 def tank_scale(v, v_free, dv, uL, kappa, mubar, refill, level, dt):
     """Largest ``s`` in [0, 1] for which the tank can pay for the objective force ``s u^L`` this step.
 
@@ -484,7 +484,7 @@ def _step_agents_threaded(
         )  # fmt: skip
 
 
-@njit_leaf
+@njit_inline
 def _law_force(q, v, qo, uo, ua, u, i, speed_sq, ag, cfg, dt, w):
     """``MODE_LAW``: agent i's force of eq. (3) into ``w.force`` (its objective term taken implicitly
     with ``cfg.implicit_objective``, :func:`implicit_objective`); returns whether the deadlock test
@@ -510,7 +510,7 @@ def _law_force(q, v, qo, uo, ua, u, i, speed_sq, ag, cfg, dt, w):
     return escape
 
 
-@njit_leaf
+@njit_inline
 def _shielded_force(q, v, ua, u_ext, store, i, ag, cfg, dt, window, w):
     """``MODE_TANK`` / ``MODE_ADDITIVE``: ``w.force = s u^L + u^a - kappa q'`` with ``w.policy = u^L``
     (the tank's ``u^L`` projected into ``||u^L|| <= mubar beta``, ``s`` from :func:`tank_scale`; the
@@ -543,7 +543,7 @@ def _shielded_force(q, v, ua, u_ext, store, i, ag, cfg, dt, window, w):
     return s
 
 
-@njit_leaf
+@njit_inline
 def _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w):
     """``MODE_CBF``: agent i's force is its CBF-QP's; the window notes the override and infeasibility."""
     n = u_ext.shape[1]
@@ -558,7 +558,7 @@ def _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w):
     window[i, SHIELD_DELTA] = max(window[i, SHIELD_DELTA], delta)
 
 
-@njit_leaf
+@njit_inline
 def _actuate(q, v, ua, i, mode, mu, kind, vp, dt, counts, window, force, acc, dv, policy):
     """The path every mode shares: the actuator limit of eq. (2) on ``force`` (noted in the window
     and counted), then eq. (1) by semi-implicit Euler. Returns ``||u_i|| / mu_i`` before the limit."""
@@ -586,7 +586,7 @@ def _actuate(q, v, ua, i, mode, mu, kind, vp, dt, counts, window, force, acc, dv
     return ratio
 
 
-@njit_leaf
+@njit_inline
 def _pay_from_tank(v, store, store_cap, i, s, ratio, ag, cfg, dt, w):
     """``MODE_TANK``: debit agent i's tank with the work of the applied ``s u^L`` over the step and
     credit it with the share ``cfg.refill`` of the damping's, floored at 0 and capped."""

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from lagav_env import checks
-from lagav_env._jit import njit_leaf
+from lagav_env._jit import njit_inline, njit_leaf
 
 DOUBLE_INTEGRATOR = 0
 TERRAIN = 1
@@ -52,7 +52,7 @@ def _curvature(vp, i, x):
     return -vp[i, 1] * vp[i, 2] * vp[i, 2] * math.cos(vp[i, 2] * x)
 
 
-@njit_leaf
+@njit_inline
 def kinetic_energy(kind, vp, q, v, i):
     """``1/2 q_i'^T M(q_i) q_i'`` of agent ``i`` (rows of ``q``, ``v``; ``vp`` holds one row per agent)."""
     vv = 0.0
@@ -88,7 +88,7 @@ def coriolis_matrix(kind, vp, q, v, i):
     return C
 
 
-@njit_leaf
+@njit_inline
 def mass_times(kind, vp, q, i, x, out):
     """``out = M(q_i) x`` (``x``, ``out`` of length n)."""
     n = q.shape[1]
@@ -102,7 +102,7 @@ def mass_times(kind, vp, q, i, x, out):
             out[k] += vp[i, 0] * _slope(vp, i, q[i, k]) * gx
 
 
-@njit_leaf
+@njit_inline
 def acceleration(kind, vp, q, v, i, u, out):
     """Forward dynamics of eq. (1) for agent ``i``: ``out = M^{-1} (u - C q_i') q_i'`` (``u`` of length n)."""
     m = vp[i, 0]
