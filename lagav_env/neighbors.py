@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
-from lagav_env._jit import njit_leaf
+from lagav_env._jit import njit_inline, njit_leaf
 
 #: Swarms of fewer agents than ``CELL_LIST_MIN_N[n - 1]`` (n = 1, 2, 3 dimensions) use the all-pairs
 #: loops, which are faster there (measured crossover of the avoidance sum at the random preset's
@@ -61,7 +61,7 @@ def use_cells(N, n):
     return 1 <= n <= 3 and N >= CELL_LIST_MIN_N[n - 1]
 
 
-@njit_leaf
+@njit_inline
 def distance_sq(q, i, j):
     """``||q_i - q_j||^2`` summed in coordinate order."""
     d = 0.0
@@ -70,7 +70,7 @@ def distance_sq(q, i, j):
     return d
 
 
-@njit_leaf
+@njit_inline
 def distance(q, i, j):
     """``||q_i - q_j||``, the square root of :func:`distance_sq`, as every pair loop of the kernel
     computes it."""
