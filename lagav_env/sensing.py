@@ -18,8 +18,8 @@ from functools import cached_property
 import numpy as np
 from numba import njit, prange
 
-from lagav_env._jit import PARALLEL_MIN_SWARMS, njit_leaf
-from lagav_env.neighbors import distance_sq, gather, grid_for
+from lagav_env._jit import PARALLEL_MIN_SWARMS, njit_inline, njit_leaf
+from lagav_env.neighbors import distance_sq, empty_grid, gather, grid_for, use_cells
 
 
 @njit(cache=True)
@@ -68,15 +68,22 @@ def perturb_readings(rng, rel_pos, rel_vel, mask, R, noise, dropout) -> None:
 def sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid):
     """:func:`sense_neighbors` over the cell list ``grid`` (:func:`lagav_env.neighbors.build_grid`
     of radius ``>= R``), or over all pairs when ``grid`` is :func:`lagav_env.neighbors.empty_grid`."""
-    N, n = q.shape
+    N = q.shape[0]
     K = mask.shape[1]
+    in_range = np.empty(N, dtype=np.int64)
+    cand, top_d, top_j = np.empty(N, dtype=np.int64), np.empty(K), np.empty(K, dtype=np.int64)
+    _sense_agents(q, v, R, grid, rel_pos, rel_vel, mask, in_range, cand, top_d, top_j)
+    return in_range
+
+
+@njit_leaf
+def _sense_agents(q, v, R, grid, rel_pos, rel_vel, mask, in_range, cand, top_d, top_j):
+    """The loop of :func:`sense_neighbors_on` over the agents, with its scratch ``cand`` (N,),
+    ``top_d``, ``top_j`` (K,)."""
+    N, n = q.shape
     rel_pos[:] = 0.0
     rel_vel[:] = 0.0
     mask[:] = 0.0
-    in_range = np.empty(N, dtype=np.int64)
-    cand = np.empty(N, dtype=np.int64)
-    top_d = np.empty(K)
-    top_j = np.empty(K, dtype=np.int64)
     for i in range(N):
         filled, in_range[i] = _nearest_within(q, i, R, grid, cand, top_d, top_j)
         for slot in range(filled):
@@ -85,10 +92,9 @@ def sense_neighbors_on(q, v, R, rel_pos, rel_vel, mask, grid):
             for k in range(n):
                 rel_pos[i, slot, k] = q[j, k] - q[i, k]
                 rel_vel[i, slot, k] = v[j, k] - v[i, k]
-    return in_range
 
 
-@njit_leaf
+@njit_inline
 def _nearest_within(q, i, R, grid, cand, top_d, top_j):
     """Agent i's nearest ``K`` (``top_d``'s length) other agents within ``R`` into ``top_d``,
     ``top_j``, nearest first, equal distances in index order, over the cell list ``grid`` or all
@@ -117,14 +123,12 @@ def _nearest_within(q, i, R, grid, cand, top_d, top_j):
     return filled, count
 
 
-@njit(cache=True)
-def _observe_swarm(goal, q, v, R, at, out, in_range, K):
-    """One swarm's base observation fields into ``out`` (N, D) (:func:`observe_swarms`)."""
+@njit_leaf
+def _observe_swarm(goal, q, v, R, grid, at, out, in_range, cand, top_d, top_j):
+    """One swarm's base observation fields into ``out`` (N, D) (:func:`observe_swarms`), its
+    neighbours searched on ``grid``; scratch ``cand`` (N,), ``top_d``, ``top_j`` (K,)."""
     N, n = q.shape
-    grid = grid_for(q, R)
-    cand = np.empty(N, dtype=np.int64)
-    top_d = np.empty(K)
-    top_j = np.empty(K, dtype=np.int64)
+    K = top_d.shape[0]
     goal_at, vel_at, pos_at, rel_vel_at, mask_at = at[0], at[1], at[2], at[3], at[4]
     for i in range(N):
         filled, in_range[i] = _nearest_within(q, i, R, grid, cand, top_d, top_j)
@@ -144,6 +148,23 @@ def _observe_swarm(goal, q, v, R, at, out, in_range, K):
                     row[rel_vel_at + slot * n + k] = 0.0
 
 
+#: :func:`observe_swarms` splits a batch into this many runs of swarms: enough to share out among
+#: the threads of any machine, few enough that each run's scratch costs nothing.
+RUNS = 64
+
+
+@njit(cache=True)
+def _observe_run(goals, q, v, R, K, rows, at, out, in_range, lo, hi):
+    """:func:`_observe_swarm` of the swarms ``rows[lo:hi]``, one scratch for all of them."""
+    N, n = q.shape[1], q.shape[2]
+    cand, top_d, top_j = np.empty(N, dtype=np.int64), np.empty(K), np.empty(K, dtype=np.int64)
+    blank = empty_grid()
+    for k in range(lo, hi):
+        b = rows[k]
+        grid = grid_for(q[b], R) if use_cells(N, n) else blank
+        _observe_swarm(goals[b], q[b], v[b], R, grid, at, out[k], in_range[b], cand, top_d, top_j)
+
+
 @njit(cache=True, parallel=True)
 def observe_swarms(goals, q, v, R, K, rows, at, out, in_range):
     """The perfect sensor's observations, written straight into the float32 vectors: for swarm
@@ -152,18 +173,18 @@ def observe_swarms(goals, q, v, R, K, rows, at, out, in_range):
     velocities, mask), each field at its start ``at`` (5,) in the layout (``D`` may hold more
     fields after them), and ``in_range[b]`` the counts; the same values as
     :func:`sense_neighbors` and :meth:`ObservationLayout.flatten`, without the slot arrays between
-    them. Threads from :data:`~lagav_env._jit.PARALLEL_MIN_SWARMS` swarms on."""
-    if rows.shape[0] < PARALLEL_MIN_SWARMS:
-        for k in range(rows.shape[0]):
-            b = rows[k]
-            _observe_swarm(goals[b], q[b], v[b], R, at, out[k], in_range[b], K)
+    them. From :data:`~lagav_env._jit.PARALLEL_MIN_SWARMS` swarms on, the swarms are split into
+    :data:`RUNS` runs of consecutive rows (one scratch each), which numba's threads share out."""
+    m = rows.shape[0]
+    if m < PARALLEL_MIN_SWARMS:
+        _observe_run(goals, q, v, R, K, rows, at, out, in_range, 0, m)
         return
-    for k in prange(rows.shape[0]):
-        b = rows[k]
-        _observe_swarm(goals[b], q[b], v[b], R, at, out[k], in_range[b], K)
+    runs = min(m, RUNS)
+    for c in prange(runs):
+        _observe_run(goals, q, v, R, K, rows, at, out, in_range, c * m // runs, (c + 1) * m // runs)
 
 
-@njit_leaf
+@njit_inline
 def _keep_nearest(d, j, top_d, top_j, filled):
     """Insert ``(d, j)`` into the ``filled`` smallest pairs kept in ``top_d, top_j`` (ordered by
     distance, then index; at most their length); returns the new count."""
