@@ -88,6 +88,7 @@ from lagav_env.state import (
     MIN_DIST_T,
     MODE_ADDITIVE,
     MODE_CBF,
+    MODE_FORCE,
     MODE_LAW,
     MODE_TANK,
     NEAREST,
@@ -336,7 +337,11 @@ def advance(
                         ua[i, k] *= -ag.mubar[i]
                         u[i, k] = uo[i, k] + ua[i, k] - ag.kappa[i] * v[i, k]
         else:
-            pair_sum = _pair_terms(q, cfg, ua, nearest, close, pairs, lonely, step, threads)
+            # MODE_FORCE reads the pair terms for the distances alone, and the call's first state was
+            # noted by the call before it: skipped there, unless the lonely-agent skip needs its nearest
+            pair_sum = 0.0
+            if step > 0 or mode != MODE_FORCE or lonely.shape[0]:
+                pair_sum = _pair_terms(q, cfg, ua, nearest, close, pairs, lonely, step, threads)
             if shielded_force:
                 _note_energy(_swarm_energy(q, v, store, ag, pair_sum), t, dt, diag)
                 if faulty:
