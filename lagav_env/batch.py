@@ -402,7 +402,10 @@ class SwarmBatch:
         out = np.empty((m, self.N, self.layout.size), dtype=np.float32)
         R, noise, dropout = self.params.R, self._episode.obs_noise, self._episode.obs_dropout
         if noise == 0 and dropout == 0:  # nothing drawn: straight into the vectors
-            observe_swarms(self.goals, self.q, self.v, R, self.K, rows, self._starts, out, self._in_range)
+            observe_swarms(
+                self.goals, self.q, self.v, R, self.K, rows, self._starts, out, self._in_range,
+                agent_threads(self.N, self.n),
+            )  # fmt: skip
         else:
             base = self._base_layout.size
             rel_pos, rel_vel, mask = (x[:m] for x in self._slots)

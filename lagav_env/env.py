@@ -15,7 +15,7 @@ from lagav_env.control.law import avoidance_sum
 from lagav_env.episode import cap_actions, episode_spec, goal_distances, observations, rewards
 from lagav_env.scenario import Scenario
 from lagav_env.sensing import BASE_FIELDS, ObservationLayout, base_layout, observe_swarms, sense_neighbors
-from lagav_env.sim import run_steps
+from lagav_env.sim import agent_threads, run_steps
 from lagav_env.state import (
     MAX_CLOSE,
     MAX_RATIO,
@@ -406,7 +406,10 @@ class LagavParallelEnv(ParallelEnv):
         if self.obs_noise == 0 and self.obs_dropout == 0:  # nothing drawn: straight into the vectors
             obs = np.empty((1, self.N, self._layout.size), dtype=np.float32)
             in_range = np.empty((1, self.N), dtype=np.int64)
-            observe_swarms(goal[None], q[None], v[None], R, self.K, _ONE_SWARM, self._starts, obs, in_range)
+            observe_swarms(
+                goal[None], q[None], v[None], R, self.K, _ONE_SWARM, self._starts, obs, in_range,
+                agent_threads(self.N, self.n),
+            )  # fmt: skip
             obs, self._in_range = obs[0], in_range[0]
         else:
             rel_pos, rel_vel, mask = self._slots  # rewritten by every observation (see SwarmBatch._slots)

@@ -124,13 +124,15 @@ def _nearest_within(q, i, R, grid, cand, top_d, top_j):
 
 
 @njit_leaf
-def _observe_swarm(goal, q, v, R, grid, at, out, in_range, cand, top_d, top_j):
-    """One swarm's base observation fields into ``out`` (N, D) (:func:`observe_swarms`), its
-    neighbours searched on ``grid``; scratch ``cand`` (N,), ``top_d``, ``top_j`` (K,)."""
-    N, n = q.shape
+def _observe_swarm(goal, q, v, R, grid, at, out, in_range, cand, top_d, top_j, lo, hi):
+    """The base observation fields of one swarm's agents ``lo <= i < hi`` into rows ``out[i]``
+    (:func:`observe_swarms`), their neighbours searched on ``grid``; scratch ``cand`` (N,),
+    ``top_d``, ``top_j`` (K,). Row i depends on nothing but agent i, so any split of the agents
+    gives the same bits."""
+    n = q.shape[1]
     K = top_d.shape[0]
     goal_at, vel_at, pos_at, rel_vel_at, mask_at = at[0], at[1], at[2], at[3], at[4]
-    for i in range(N):
+    for i in range(lo, hi):
         filled, in_range[i] = _nearest_within(q, i, R, grid, cand, top_d, top_j)
         row = out[i]
         for k in range(n):
@@ -162,11 +164,23 @@ def _observe_run(goals, q, v, R, K, rows, at, out, in_range, lo, hi):
     for k in range(lo, hi):
         b = rows[k]
         grid = grid_for(q[b], R) if use_cells(N, n) else blank
-        _observe_swarm(goals[b], q[b], v[b], R, grid, at, out[k], in_range[b], cand, top_d, top_j)
+        _observe_swarm(goals[b], q[b], v[b], R, grid, at, out[k], in_range[b], cand, top_d, top_j, 0, N)
 
 
 @njit(cache=True, parallel=True)
-def observe_swarms(goals, q, v, R, K, rows, at, out, in_range):
+def _observe_agents_threaded(threads, goal, q, v, R, K, at, out, in_range):
+    """:func:`_observe_swarm` of one swarm (``q`` (N, n), ``out`` (N, D)) in ``threads`` runs of
+    consecutive agents, one per thread, each with its own scratch, on one cell list."""
+    N, n = q.shape
+    grid = grid_for(q, R) if use_cells(N, n) else empty_grid()
+    for c in prange(threads):
+        cand, top_d, top_j = np.empty(N, dtype=np.int64), np.empty(K), np.empty(K, dtype=np.int64)
+        lo, hi = c * N // threads, (c + 1) * N // threads
+        _observe_swarm(goal, q, v, R, grid, at, out, in_range, cand, top_d, top_j, lo, hi)
+
+
+@njit(cache=True, parallel=True)
+def observe_swarms(goals, q, v, R, K, rows, at, out, in_range, threads=1):
     """The perfect sensor's observations, written straight into the float32 vectors: for swarm
     ``b = rows[k]`` of ``goals``, ``q``, ``v`` (B, N, n), ``out[k]`` (N, D) gets the goal offsets
     ``q* - q``, the velocities and the ``K`` slots of :func:`sense_neighbors` (positions,
@@ -174,8 +188,15 @@ def observe_swarms(goals, q, v, R, K, rows, at, out, in_range):
     fields after them), and ``in_range[b]`` the counts; the same values as
     :func:`sense_neighbors` and :meth:`ObservationLayout.flatten`, without the slot arrays between
     them. From :data:`~lagav_env._jit.PARALLEL_MIN_SWARMS` swarms on, the swarms are split into
-    :data:`RUNS` runs of consecutive rows (one scratch each), which numba's threads share out."""
+    :data:`RUNS` runs of consecutive rows (one scratch each), which numba's threads share out;
+    fewer are observed one after the other, each swarm's agents on ``threads`` threads
+    (:func:`lagav_env.sim.agent_threads`)."""
     m = rows.shape[0]
+    if m < PARALLEL_MIN_SWARMS and threads > 1:
+        for k in range(m):
+            b = rows[k]
+            _observe_agents_threaded(threads, goals[b], q[b], v[b], R, K, at, out[k], in_range[b])
+        return
     if m < PARALLEL_MIN_SWARMS:
         _observe_run(goals, q, v, R, K, rows, at, out, in_range, 0, m)
         return

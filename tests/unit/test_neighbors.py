@@ -178,11 +178,16 @@ def test_sensed_slots_equal_all_pairs(seed, N, n, layout, K):
 
 
 @settings(max_examples=40, deadline=None)
-@given(**swarms, K=st.integers(0, 12), swarms_seen=st.lists(st.integers(0, 2), min_size=1, max_size=3))
-def test_observed_vectors_equal_the_sensed_slots_flattened(seed, N, n, layout, K, swarms_seen):
-    """The observation writer gives, for each swarm it is pointed at, bit for bit the float32 vector
-    of the sensed slots flattened in the layout (and their counts); a layout with more fields after
-    the base ones keeps its other entries."""
+@given(
+    **swarms,
+    K=st.integers(0, 12),
+    swarms_seen=st.lists(st.integers(0, 2), min_size=1, max_size=3),
+    threads=st.integers(1, 3),
+)
+def test_observed_vectors_equal_the_sensed_slots_flattened(seed, N, n, layout, K, swarms_seen, threads):
+    """The observation writer gives, for each swarm it is pointed at and on any number of threads
+    per swarm, bit for bit the float32 vector of the sensed slots flattened in the layout (and
+    their counts); a layout with more fields after the base ones keeps its other entries."""
     K = min(K, N - 1)
     q = np.stack([_swarm(seed + b, N, n, layout) for b in range(3)])
     rng = np.random.default_rng(seed)
@@ -191,7 +196,7 @@ def test_observed_vectors_equal_the_sensed_slots_flattened(seed, N, n, layout, K
     rows = np.array(swarms_seen, dtype=np.int64)
     out = np.full((rows.size, N, layout_.size), 7.0, dtype=np.float32)
     in_range = np.full((3, N), -1, dtype=np.int64)
-    observe_swarms(goals, q, v, R, K, rows, layout_.starts(BASE_FIELDS), out, in_range)
+    observe_swarms(goals, q, v, R, K, rows, layout_.starts(BASE_FIELDS), out, in_range, threads)
     for k, b in enumerate(rows):
         slots = np.zeros((N, K, n)), np.zeros((N, K, n)), np.zeros((N, K))
         np.testing.assert_array_equal(in_range[b], sense_neighbors(q[b], v[b], R, *slots))
