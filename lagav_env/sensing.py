@@ -157,7 +157,9 @@ RUNS = 64
 
 @njit(cache=True)
 def _observe_run(goals, q, v, R, K, rows, at, out, in_range, lo, hi):
-    """:func:`_observe_swarm` of the swarms ``rows[lo:hi]``, one scratch for all of them."""
+    """:func:`_observe_swarm` of the swarms ``rows[lo:hi]``, one scratch for all of them (and, for
+    swarms too small for the cell list, one :func:`~lagav_env.neighbors.empty_grid`, where
+    :func:`~lagav_env.neighbors.grid_for` would allocate one per swarm)."""
     N, n = q.shape[1], q.shape[2]
     cand, top_d, top_j = np.empty(N, dtype=np.int64), np.empty(K), np.empty(K, dtype=np.int64)
     blank = empty_grid()
@@ -171,8 +173,8 @@ def _observe_run(goals, q, v, R, K, rows, at, out, in_range, lo, hi):
 def _observe_agents_threaded(threads, goal, q, v, R, K, at, out, in_range):
     """:func:`_observe_swarm` of one swarm (``q`` (N, n), ``out`` (N, D)) in ``threads`` runs of
     consecutive agents, one per thread, each with its own scratch, on one cell list."""
-    N, n = q.shape
-    grid = grid_for(q, R) if use_cells(N, n) else empty_grid()
+    N = q.shape[0]
+    grid = grid_for(q, R)
     for c in prange(threads):
         cand, top_d, top_j = np.empty(N, dtype=np.int64), np.empty(K), np.empty(K, dtype=np.int64)
         lo, hi = c * N // threads, (c + 1) * N // threads
@@ -192,17 +194,16 @@ def observe_swarms(goals, q, v, R, K, rows, at, out, in_range, threads=1):
     fewer are observed one after the other, each swarm's agents on ``threads`` threads
     (:func:`lagav_env.sim.agent_threads`)."""
     m = rows.shape[0]
-    if m < PARALLEL_MIN_SWARMS and threads > 1:
+    if m >= PARALLEL_MIN_SWARMS:
+        runs = min(m, RUNS)
+        for c in prange(runs):
+            _observe_run(goals, q, v, R, K, rows, at, out, in_range, c * m // runs, (c + 1) * m // runs)
+    elif threads > 1:
         for k in range(m):
             b = rows[k]
             _observe_agents_threaded(threads, goals[b], q[b], v[b], R, K, at, out[k], in_range[b])
-        return
-    if m < PARALLEL_MIN_SWARMS:
+    else:
         _observe_run(goals, q, v, R, K, rows, at, out, in_range, 0, m)
-        return
-    runs = min(m, RUNS)
-    for c in prange(runs):
-        _observe_run(goals, q, v, R, K, rows, at, out, in_range, c * m // runs, (c + 1) * m // runs)
 
 
 @njit_inline
