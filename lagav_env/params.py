@@ -8,7 +8,7 @@ one place and never typed in.
 from __future__ import annotations
 
 from collections import namedtuple
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from typing import Literal, get_args
 
@@ -259,6 +259,12 @@ class SwarmParams:
     def with_agents(self, **changes: float) -> SwarmParams:
         """A copy whose every agent has the given fields replaced, e.g. ``with_agents(alpha=0.1)``."""
         return replace(self, agents=tuple(replace(a, **changes) for a in self.agents))
+
+    def __getstate__(self) -> dict:
+        """Pickled and copied without the cached arrays: a copy rebuilds them on use, so its
+        :attr:`kernel` is read-only again (a copied array is writable, and numba compiles the
+        kernel once more for every array type it is given)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @cached_property
     def kernel(self) -> KernelAgents:

@@ -1,7 +1,10 @@
 """Bad parameters get a clear error naming the parameter and the allowed range."""
 
+import copy
 import math
+import pickle
 
+import numba
 import numpy as np
 import pytest
 
@@ -107,3 +110,19 @@ def test_table_i_overrides_are_checked():
     assert paper.table_i(beta=0.5).agents[3].beta == 0.5
     with pytest.raises(ValueError, match=r"beta must be a finite number > 0"):
         paper.table_i(beta=-1.0)
+
+
+@pytest.mark.parametrize("copy_of", [copy.deepcopy, copy.copy, lambda p: pickle.loads(pickle.dumps(p))])
+def test_a_copied_swarm_hands_the_kernel_the_same_read_only_arrays(copy_of):
+    """A copy (an env copied into a worker, a pickled scenario) rebuilds its kernel arrays read-only:
+    the array types the kernel was compiled for, so the copy compiles nothing again."""
+    params = swarm()
+    assert "kernel" not in copy_of(params).__dict__  # nothing cached travels
+    original = params.kernel  # now cached on the original
+    copied = copy_of(params)
+    assert copied == params
+    assert "kernel" not in copied.__dict__
+    assert numba.typeof(copied.kernel) == numba.typeof(original)
+    for mine, theirs in zip(copied.kernel, original, strict=True):
+        assert not mine.flags.writeable
+        np.testing.assert_array_equal(mine, theirs)
