@@ -9,6 +9,12 @@ of five arrays, many times the arithmetic it does. Compiled without numba's runt
 none (its arrays belong to the caller, which outlives the call), and one that allocated would not
 compile. The option is numba's own, underscored (numba/numba#2350 is the pruning limit): should a
 release drop it, the import fails here, loudly.
+
+Numba compiles a function once for every tuple of argument types it is called with, and a literal
+(``0``, ``True``), an omitted default or a read-only array is a type of its own: the kernel
+compiled for each costs seconds to tens of seconds. So compiled callers pass flags and counts to
+the kernel's large functions typed ``np.bool_(...)`` / ``np.int64(...)``, as Python's values
+arrive, and the Python callers pass them writable float64 arrays.
 """
 
 from __future__ import annotations

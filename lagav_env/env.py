@@ -406,8 +406,8 @@ class LagavParallelEnv(ParallelEnv):
         if self.obs_noise == 0 and self.obs_dropout == 0:  # nothing drawn: straight into the vectors
             obs = np.empty((1, self.N, self._layout.size), dtype=np.float32)
             in_range = np.empty((1, self.N), dtype=np.int64)
-            observe_swarms(
-                goal[None], q[None], v[None], R, self.K, _ONE_SWARM, self._starts, obs, in_range,
+            observe_swarms(  # a writable goal, as the batched core's: a read-only one compiles the pass again
+                np.array(goal)[None], q[None], v[None], R, self.K, _ONE_SWARM, self._starts, obs, in_range,
                 agent_threads(self.N, self.n),
             )  # fmt: skip
             obs, self._in_range = obs[0], in_range[0]

@@ -166,7 +166,9 @@ def _observe_run(goals, q, v, R, K, rows, at, out, in_range, lo, hi):
     for k in range(lo, hi):
         b = rows[k]
         grid = grid_for(q[b], R) if use_cells(N, n) else blank
-        _observe_swarm(goals[b], q[b], v[b], R, grid, at, out[k], in_range[b], cand, top_d, top_j, 0, N)
+        _observe_swarm(
+            goals[b], q[b], v[b], R, grid, at, out[k], in_range[b], cand, top_d, top_j, np.int64(0), N
+        )
 
 
 @njit(cache=True, parallel=True)

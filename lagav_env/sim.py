@@ -225,7 +225,7 @@ def _note_energy(W, t, dt, diag):
 @njit(cache=True)
 def advance(
     q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window,
-    sensor, qh, vh, clock, threads=1,
+    sensor, qh, vh, clock, threads,
 ):  # fmt: skip
     """Advance one swarm ``n_steps`` steps in place (see module docstring).
 
@@ -362,10 +362,10 @@ def advance(
                 threads, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau, u_cbf,
                 qp_status, ag, cfg, dt, counts, window,
             )  # fmt: skip
-        else:
+        else:  # bounds typed int64, as the threaded call's: a literal 0 would compile the loop again
             _step_agents(
-                0, N, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau, u_cbf,
-                qp_status, ag, cfg, dt, counts, window, w,
+                np.int64(0), N, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau,
+                u_cbf, qp_status, ag, cfg, dt, counts, window, w,
             )  # fmt: skip
         t = t0 + (step + 1) * dt
     # the state the call ends in: its distances, and its energy for the excess (V_LAST is left to
@@ -688,7 +688,7 @@ def agent_threads(N: int, n: int) -> int:
 @njit(cache=True, parallel=True)
 def advance_batch(
     q, v, qo, store, goal, goal_vel, u_ext, t0, dt, n_steps, ag, cfg, store_cap, diag, counts, window,
-    sensor, qh, vh, clock, threads=1,
+    sensor, qh, vh, clock, threads,
 ):  # fmt: skip
     """:func:`advance` over a batch of B swarms of the same agents: every array gains a leading axis
     B, ``t0`` too (B,); ``ag``, ``cfg``, ``sensor`` are shared. The swarms are independent, so the
@@ -702,10 +702,10 @@ def advance_batch(
                 store_cap[b], diag[b], counts[b], window[b], sensor, qh[b], vh[b], clock[b], threads,
             )  # fmt: skip
         return
-    for b in prange(q.shape[0]):
+    for b in prange(q.shape[0]):  # one thread a swarm, typed int64 (a literal 1 compiles advance again)
         advance(
             q[b], v[b], qo[b], store[b], goal[b], goal_vel[b], u_ext[b], t0[b], dt, n_steps, ag, cfg,
-            store_cap[b], diag[b], counts[b], window[b], sensor, qh[b], vh[b], clock[b],
+            store_cap[b], diag[b], counts[b], window[b], sensor, qh[b], vh[b], clock[b], np.int64(1),
         )  # fmt: skip
 
 
@@ -746,13 +746,28 @@ def run_steps(
             f"the state keeps {state.qh.shape[0] - 1} past kernel steps but the sensor is {sensor.delay} "
             "steps late: call state.start_sensing(sensor.delay) when the run starts"
         )
-    zeros = np.zeros_like(state.q)
+    goal, goal_vel, u_ext = (
+        _held_input(name, x, state.q.shape)
+        for name, x in (("goal", goal), ("goal_vel", goal_vel), ("u_ext", u_ext))
+    )
     advance(
-        state.q, state.v, state.qo, state.store,
-        zeros if goal is None else goal, zeros if goal_vel is None else goal_vel,
-        zeros if u_ext is None else u_ext,
+        state.q, state.v, state.qo, state.store, goal, goal_vel, u_ext,
         state.t, dt, n_steps, params.kernel, cfg, state.store_cap,
         diagnostics.diag, diagnostics.counts, diagnostics.window, sensor, state.qh, state.vh, state.clock,
         agent_threads(*state.q.shape),
     )  # fmt: skip
     state.t += n_steps * dt
+
+
+def _held_input(name: str, value: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+    """One of :func:`run_steps`' held inputs as the kernel takes it: zeros for None, else a writable
+    C-ordered float64 (N, n) array (copied if it is not one: the kernel is compiled once for each
+    array type it is given, and a read-only goal would compile it again)."""
+    if value is None:
+        return np.zeros(shape)
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape} (agents, dimensions), got {arr.shape}")
+    if not (arr.flags.c_contiguous and arr.flags.writeable):
+        arr = np.array(arr, order="C")
+    return arr

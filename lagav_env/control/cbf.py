@@ -405,7 +405,7 @@ def cbf_forces(q, v, u_ext, mu, mass, R, Ds, gamma, dt, u_out, status, G, c, kee
     no_history = np.empty((1, 1, 1))
     return cbf_forces_sensed(
         q, v, u_ext, mu, mass, R, Ds, gamma, dt, u_out, status, G, c, keep, sub, work, y, x, PERFECT,
-        no_history, no_history, 0,
+        no_history, no_history, np.int64(0),
     )  # fmt: skip
 
 

@@ -45,14 +45,15 @@ def avoidance_sum(q, R, h, r, grad_sum, nearest, close, far=True, threads=1):
     all-pairs loop by swarm size (:mod:`lagav_env.neighbors`), on the cell list spread over
     ``threads`` threads when ``threads > 1``; every path gives the same bits.
     """
+    far_flag, n_threads = np.bool_(far), np.int64(threads)  # one type for the callees (lagav_env._jit)
     if not use_cells(q.shape[0], q.shape[1]):
-        return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far)
-    grid = grid_for(q, max(R, r), not far)  # the ring search of far takes the box
+        return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far_flag)
+    grid = grid_for(q, max(R, r), not far_flag)  # the ring search of far takes the box
     if grid[1] > 0.0:
-        if threads > 1:
-            return avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far, threads)
-        return avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, far)
-    return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far)
+        if n_threads > 1:
+            return avoidance_sum_threaded(q, R, h, r, grad_sum, nearest, close, grid, far_flag, n_threads)
+        return avoidance_sum_cells(q, R, h, r, grad_sum, nearest, close, grid, far_flag)
+    return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, far_flag)
 
 
 @njit_leaf
@@ -285,7 +286,7 @@ def control_law(q, v, qo, ag, cfg, uo, ua, u, nearest, close, far=True, threads=
     ``ag`` is a :class:`lagav_env.params.KernelAgents` and ``cfg`` a
     :class:`lagav_env.state.KernelConfig` (radii ``R, h, r``). Returns ``V`` of eq. (18).
     """
-    pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, far, threads)
+    pair_sum = avoidance_sum(q, cfg.R, cfg.h, cfg.r, ua, nearest, close, np.bool_(far), np.int64(threads))
     return law_from_pairs(q, v, qo, ag, uo, ua, u, pair_sum)
 
 

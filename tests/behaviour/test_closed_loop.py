@@ -137,7 +137,7 @@ def test_batch_kernel_matches_single_swarm():
     clock = np.zeros((B, 1), dtype=np.int64)
     advance_batch(
         q, v, qo, banks, goal, zeros, zeros, np.zeros(B), 0.01, 500, ag, cfg, caps, diag, counts, window,
-        PERFECT, qh, vh, clock,
+        PERFECT, qh, vh, clock, 1,
     )  # fmt: skip
     for b, st in enumerate(states):
         diagnostics = Diagnostics(params.N)
@@ -196,6 +196,39 @@ def test_run_steps_advances_time():
         scenario.params, state, 0.01, 10, Diagnostics(12), kernel_config(scenario.params), scenario.goals
     )
     assert state.t == pytest.approx(0.1)
+
+
+def test_run_steps_takes_read_only_and_integer_inputs_as_their_float_copies():
+    """The scenario's read-only goals and an integer goal run as a writable float copy would."""
+    scenario = paper.section_vi()
+    params, cfg = scenario.params, kernel_config(scenario.params)
+    assert not scenario.goals.flags.writeable
+    runs = []
+    for goal in (scenario.goals, scenario.goals.copy(), np.round(scenario.goals).astype(int)):
+        state = scenario.initial_state()
+        run_steps(params, state, 0.01, 20, Diagnostics(12), cfg, goal)
+        runs.append(state.q)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    rounded = scenario.initial_state()
+    run_steps(params, rounded, 0.01, 20, Diagnostics(12), cfg, np.round(scenario.goals))
+    np.testing.assert_array_equal(runs[2], rounded.q)
+
+
+@pytest.mark.parametrize("name", ["goal", "goal_vel", "u_ext"])
+def test_run_steps_rejects_an_input_of_the_wrong_shape(name):
+    scenario = paper.section_vi()
+    with pytest.raises(
+        ValueError, match=rf"{name} must have shape \(12, 2\) \(agents, dimensions\), got \(2,\)"
+    ):
+        run_steps(
+            scenario.params,
+            scenario.initial_state(),
+            0.01,
+            1,
+            Diagnostics(12),
+            kernel_config(scenario.params),
+            **{name: np.zeros(2)},
+        )
 
 
 def chase() -> Scenario:
