@@ -45,7 +45,7 @@ from gymnasium.utils import seeding
 from lagav_env import checks
 from lagav_env.control.faults import PERFECT, is_perfect
 from lagav_env.control.law import avoidance_sum
-from lagav_env.episode import cap_actions, episode_spec, goal_distances, observations, rewards
+from lagav_env.episode import cap_actions, episode_spec, goal_distances, observations, rewards, store_levels
 from lagav_env.scenario import Scenario
 from lagav_env.sensing import BASE_FIELDS, ObservationLayout, base_layout, observe_swarms, sense_swarms
 from lagav_env.shield_modes import SHIELD_MODES
@@ -77,7 +77,6 @@ from lagav_env.state import (
     WINDOW_COLUMNS,
     Diagnostics,
     kernel_config,
-    store_fill,
 )
 
 Seed = int | Sequence[int | None] | None
@@ -212,7 +211,7 @@ class SwarmBatch:
         window = self.window
         window[:] = self._window0
         dt = self.dt / self.substeps
-        fill = store_fill(self.store, self.store_cap)
+        levels = self._store_levels()
         advance_batch(
             self.q, self.v, self.qo, self.store, goal, self._zeros, u, self.t, dt, self.substeps,
             self.params.kernel, self._cfg, self.store_cap, self.diag, self.counts, window, PERFECT,
@@ -232,7 +231,7 @@ class SwarmBatch:
         self._reached |= arrived
         reward = rewards(
             self._episode.reward_weights, self.dt, self._goal_dist, dist, newly, arrived, cost, requested,
-            store_fill(self.store, self.store_cap) - fill,
+            self._store_levels() - levels,
         )  # fmt: skip
         self._goal_dist = dist
         done = arrived.all(axis=1)
@@ -372,6 +371,9 @@ class SwarmBatch:
                 message + " (warned once; see infos['certified'])", CertificateWarning, stacklevel=4
             )
             self._warned = True
+
+    def _store_levels(self) -> np.ndarray:
+        return store_levels(self.q, self.v, self.store, self.store_cap, self.params.kernel, self._cfg)
 
     def _update_goals(self) -> None:
         for b in np.flatnonzero(self._moving):

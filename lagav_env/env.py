@@ -12,7 +12,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from lagav_env.control.law import avoidance_sum
-from lagav_env.episode import cap_actions, episode_spec, goal_distances, observations, rewards
+from lagav_env.episode import cap_actions, episode_spec, goal_distances, observations, rewards, store_levels
 from lagav_env.scenario import Scenario
 from lagav_env.sensing import BASE_FIELDS, ObservationLayout, base_layout, observe_swarms, sense_neighbors
 from lagav_env.sim import agent_threads, run_steps
@@ -24,7 +24,6 @@ from lagav_env.state import (
     Diagnostics,
     SwarmState,
     kernel_config,
-    store_fill,
 )
 
 #: The swarm index of :func:`~lagav_env.sensing.observe_swarms` for the one swarm an env steps.
@@ -86,12 +85,16 @@ class LagavParallelEnv(ParallelEnv):
     ``lagav_env.episode.REWARD_WEIGHTS``):
     ``progress * (d_prev - d) + arrival * [first arrival this step] - collision * cost
     - effort * (||u_i|| / mu_i)^2 * dt - time * [not within arrival_tolerance now] * dt
-    + store * (f - f_prev)``, where ``d`` is the distance to the goal and ``f`` the fill of the
-    agent's tank or bank under a shield that has one (0 otherwise); the arrival bonus is paid once
+    + store * (f - f_prev) + energy * (e - e_prev)``, where ``d`` is the distance to the goal, ``f``
+    the fill ``T_i / Tbar_i`` of the agent's tank or bank under a shield that has one and ``e`` its
+    energy ``(T_i + KE_i / mubar_i) / Tbar_i`` (both 0 without one); the arrival bonus is paid once
     per episode and agent. The time cost (default weight 0) makes the whole swarm's arrival, which
     ends the episode, worth hurrying to and staying at: without it an agent that has been paid its
     bonus may drift. The store term (default weight 0) telescopes to ``store * (f_end - f_0)``: it
-    charges the energy an agent spends or gives away when it happens.
+    charges the energy an agent spends or gives away when it happens. The energy term (default
+    weight 0) telescopes likewise, but it does not charge speeding up, which only moves energy from
+    the tank into the motion: it charges what an agent loses to its neighbours through the avoidance
+    forces, and what its tank throws away at the cap.
 
     ## Costs
 
@@ -257,11 +260,12 @@ class LagavParallelEnv(ParallelEnv):
     def _advance(self, cfg, **inputs: np.ndarray) -> None:
         """One environment step of the kernel in ``cfg``'s mode (``inputs``: see :func:`run_steps`)."""
         self._diag.reset_window()
-        self._fill = store_fill(self._state.store, self._state.store_cap)  # before the step
+        before = self._store_levels(cfg)
         run_steps(self.scenario.params, self._state, self.dt / self.substeps, self.substeps, self._diag,
                   cfg, **inputs)  # fmt: skip
         if not (np.all(np.isfinite(self._state.q)) and np.all(np.isfinite(self._state.v))):
             raise FloatingPointError(f"the state stopped being finite at t = {self._state.t} s")
+        self._level_change = self._store_levels(cfg) - before  # what the store and energy rewards pay
         self.num_steps += 1
 
     def _conclude(self):
@@ -273,10 +277,10 @@ class LagavParallelEnv(ParallelEnv):
         arrived = dist <= self.arrival_tolerance
         newly = arrived & ~self._reached
         self._reached |= arrived
-        fill_change = store_fill(self._state.store, self._state.store_cap) - self._fill
         reward = rewards(
-            self.reward_weights, self.dt, self._goal_dist, dist, newly, arrived, cost, requested, fill_change
-        )
+            self.reward_weights, self.dt, self._goal_dist, dist, newly, arrived, cost, requested,
+            self._level_change,
+        )  # fmt: skip
         self._goal_dist = dist
         collided = bool(np.any(cost > 0))
         done = bool(np.all(arrived)) or (self.terminate_on_collision and collided)
@@ -364,6 +368,10 @@ class LagavParallelEnv(ParallelEnv):
 
     def _goal_distances(self) -> np.ndarray:
         return goal_distances(self.scenario.goal(self._state.t), self._state.q)
+
+    def _store_levels(self, cfg) -> np.ndarray:
+        state = self._state
+        return store_levels(state.q, state.v, state.store, state.store_cap, self.scenario.params.kernel, cfg)
 
     def _stack_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
         """The live episode's action dict as an (N, n) array, every entry checked (see Action Space)."""

@@ -17,7 +17,8 @@ from numba import njit
 from lagav_env import checks
 from lagav_env.scenario import Scenario
 from lagav_env.sensing import ObservationLayout, perturb_readings
-from lagav_env.state import DEFAULT_DT
+from lagav_env.state import DEFAULT_DT, MODE_LAW, MODE_TANK, store_fill
+from lagav_env.vehicles import kinetic_energies
 
 #: Default reward weights (see :func:`rewards`).
 REWARD_WEIGHTS = {
@@ -27,6 +28,7 @@ REWARD_WEIGHTS = {
     "effort": 0.01,
     "time": 0.0,
     "store": 0.0,
+    "energy": 0.0,
 }
 #: Actions whose largest entry exceeds this are shrunk along their direction first, so that neither
 #: ``||a||^2`` nor ``mu a`` can overflow (the norm saturation maps them to the same force anyway).
@@ -206,12 +208,32 @@ def observations(
     return layout.flatten({**parts, "neighbors_mask": mask})
 
 
+def store_levels(
+    q: np.ndarray, v: np.ndarray, store: np.ndarray, store_cap: np.ndarray, kernel, cfg
+) -> np.ndarray:
+    """What the ``store`` and ``energy`` rewards charge, shape (2, ..., N): each agent's fill
+    ``f_i = T_i / Tbar_i`` of its tank or bank, and its energy ``e_i = (T_i + KE_i / mubar_i) / Tbar_i``,
+    its own part of the tank shield's ``W`` (store plus kinetic energy over ``mubar_i``) in units of
+    its capacity ``Tbar_i``. Both are 0 where an agent has no store (capacity 0), and everywhere
+    unless the kernel configuration ``cfg`` runs the tanks or the banked set-point rule. ``q``, ``v``
+    (..., N, n) float64; ``kernel``: the swarm's :attr:`~lagav_env.params.SwarmParams.kernel`."""
+    if not (cfg.mode == MODE_TANK or (cfg.mode == MODE_LAW and cfg.banked)):
+        return np.zeros((2, *np.shape(store)))
+    N, n = q.shape[-2:]
+    kinetic = kinetic_energies(
+        kernel.kind, kernel.vp, q.reshape(-1, N, n), v.reshape(-1, N, n), np.empty((q.size // (N * n), N))
+    )
+    energy = store + kinetic.reshape(store.shape) / kernel.mubar
+    return np.stack([store_fill(store, store_cap), store_fill(energy, store_cap)])
+
+
 def rewards(
-    weights: Mapping[str, float], dt: float, prev_dist, dist, newly, arrived, cost, requested, fill_change
+    weights: Mapping[str, float], dt: float, prev_dist, dist, newly, arrived, cost, requested, level_change
 ):
     """Per-agent reward of one environment step: ``progress (d_prev - d) + arrival [first arrival]
-    - collision cost - effort min(||u||/mu, 1)^2 dt - time [not arrived] dt + store (f - f_prev)``,
-    ``f`` the fill of the shield's tank or bank (0 without one)."""
+    - collision cost - effort min(||u||/mu, 1)^2 dt - time [not arrived] dt + store (f - f_prev)
+    + energy (e - e_prev)``, with ``level_change`` the change of :func:`store_levels` ``(f, e)`` over
+    the step (0 without a tank or bank)."""
     effort = np.minimum(requested, 1.0) ** 2 * dt
     return (
         weights["progress"] * (prev_dist - dist)
@@ -219,5 +241,6 @@ def rewards(
         - weights["collision"] * cost
         - weights["effort"] * effort
         - weights["time"] * ~arrived * dt
-        + weights["store"] * fill_change
+        + weights["store"] * level_change[0]
+        + weights["energy"] * level_change[1]
     )

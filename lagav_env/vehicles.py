@@ -65,6 +65,16 @@ def kinetic_energy(kind, vp, q, v, i):
 
 
 @njit(cache=True)
+def kinetic_energies(kind, vp, q, v, out):
+    """:func:`kinetic_energy` of every agent of every swarm into ``out`` (S, N): ``q``, ``v``
+    (S, N, n) float64, ``kind`` (N,) int64, ``vp`` one row per agent."""
+    for s in range(q.shape[0]):
+        for i in range(q.shape[1]):
+            out[s, i] = kinetic_energy(kind[i], vp, q[s], v[s], i)
+    return out
+
+
+@njit(cache=True)
 def mass_matrix(kind, vp, q, i):
     """Inertia matrix ``M(q_i)``, shape ``(n, n)``: ``m I``, plus ``m g g^T`` on terrain."""
     n = q.shape[1]

@@ -24,7 +24,12 @@ CASES = {
         "terminate_on_collision": True,
         "reward_weights": {"time": 1.0},
     },
-    "setpoint shield": {"N": 6, "shield": "setpoint", "max_cycles": 9, "reward_weights": {"store": 3.0}},
+    "setpoint shield": {
+        "N": 6,
+        "shield": "setpoint",
+        "max_cycles": 9,
+        "reward_weights": {"store": 3.0, "energy": 2.0},
+    },
     "tank shield, the training task": {
         "N": 8,
         "jitter": 1.0,
@@ -33,7 +38,7 @@ CASES = {
         "kappa": 2.0,
         "shield": "tank",
         "max_cycles": 9,
-        "reward_weights": {"time": 1.0, "store": 5.0},
+        "reward_weights": {"time": 1.0, "store": 5.0, "energy": 10.0},
     },
     "additive shield, noisy": {"scenario": "random", "N": 7, "shield": "additive", "obs_noise": 0.1},
     "cbf shield": {"scenario": "crossing", "N": 4, "shield": "cbf", "shield_options": {"cbf_gamma": 0.01}},

@@ -267,3 +267,81 @@ def test_store_weight_pays_the_change_of_the_fill(shield):
         assert fills[0].min() > 0.99 and np.ptp(np.array(fills)) > 0.1  # started full, then spent
     if shield is None:
         assert not total.any()
+
+
+def own_energy(env) -> np.ndarray:
+    """``(T_i + KE_i / mubar_i) / Tbar_i`` from the env's state, through the vehicles' own
+    :meth:`kinetic_energy` (0 for an agent without a store)."""
+    state, params = env.unwrapped._state, env.unwrapped.scenario.params
+    kinetic = np.array(
+        [a.vehicle.kinetic_energy(q, v) for a, q, v in zip(params.agents, state.q, state.v, strict=True)]
+    )
+    cap = state.store_cap
+    return np.where(cap > 0, (state.store + kinetic / params.mubar) / np.where(cap > 0, cap, 1.0), 0.0)
+
+
+@pytest.mark.parametrize(
+    "shield, vehicle",
+    [
+        ("tank", "double_integrator"),
+        ("tank", "terrain"),
+        ("setpoint", "double_integrator"),
+        (None, "double_integrator"),
+    ],
+)
+def test_energy_weight_pays_the_change_of_store_plus_kinetic_energy(shield, vehicle):
+    """The ``energy`` term is ``energy * (e - e_prev)``, ``e = (T + KE / mubar) / Tbar``: two envs
+    differing only in that weight differ by it on every step, and it is 0 without a shield's store
+    (whatever banks the plain env's state carries for the paper's law)."""
+    options = {
+        "N": 4,
+        "jitter": 1.0,
+        "mass": 1.0,
+        "mu": 500.0,
+        "kappa": 2.0,
+        "max_cycles": 40,
+        "vehicle": vehicle,
+    }
+    envs = []
+    for weight in (0.0, 7.0):
+        env = lagav_env.parallel_env("circle", reward_weights={"energy": weight}, **options)
+        envs.append(lagav_env.shield(env, mode=shield) if shield else env)
+    for env in envs:
+        env.reset(seed=3)
+    energy_of = own_energy if shield else lambda env: np.zeros(4)  # the plain env has no store
+    energies = [energy_of(envs[1])]
+    rng = np.random.default_rng(0)
+    while envs[1].agents:
+        actions = {a: rng.uniform(-1, 1, 2) for a in envs[1].agents}
+        (_, base, *_), (_, shaped, *_) = (env.step(actions) for env in envs)
+        energies.append(energy_of(envs[1]))
+        diff = np.array([shaped[a] - base[a] for a in shaped])
+        np.testing.assert_allclose(diff, 7.0 * (energies[-1] - energies[-2]), atol=1e-9)
+    assert shield is None or np.ptp(np.array(energies)) > 0.01
+
+
+def test_a_lone_agent_under_the_tank_keeps_its_energy():
+    """With ``refill = 1`` and nobody within R, what the tank pays goes into the motion and what the
+    damping or a braking force takes comes back (the discrete accounting is exact for a double
+    integrator): ``e`` stays 1, and braking to rest fills the tank to its capacity again."""
+    env = lagav_env.shield(
+        lagav_env.parallel_env("circle", N=2, mass=1.0, mu=500.0, kappa=2.0, max_cycles=2000), mode="tank"
+    )
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    state = env.unwrapped._state
+    for _ in range(20):
+        env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
+        np.testing.assert_allclose(own_energy(env), 1.0, atol=1e-12)
+    assert state.store.min() < 0.9 * state.store_cap.min()  # the motion holds a share of it
+    while np.abs(state.v).max() > 1e-4 and env.agents:
+        env.step(braking(env))
+    np.testing.assert_allclose(own_energy(env), 1.0, atol=1e-12)
+    np.testing.assert_allclose(state.store, state.store_cap, rtol=1e-7)
+
+
+def braking(env) -> dict[str, np.ndarray]:
+    """Actions against each agent's velocity that take half of it away in one step (mass 1), at
+    most the full force."""
+    v = env.unwrapped._state.v * 0.5 / (env.force_limit[:, None] * env.dt)
+    return {a: -v[i] / max(np.linalg.norm(v[i]), 1.0) for i, a in enumerate(env.agents)}
