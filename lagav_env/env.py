@@ -93,8 +93,10 @@ class LagavParallelEnv(ParallelEnv):
     bonus may drift. The store term (default weight 0) telescopes to ``store * (f_end - f_0)``: it
     charges the energy an agent spends or gives away when it happens. The energy term (default
     weight 0) telescopes likewise, but it does not charge speeding up, which only moves energy from
-    the tank into the motion: it charges what an agent loses to its neighbours through the avoidance
-    forces, and what its tank throws away at the cap.
+    the tank into the motion. Under the tank shield it charges what an agent loses to its neighbours
+    through the avoidance forces, what its tank throws away at the cap and, with ``refill < 1``,
+    the damping's share that does not come back; under the banks of the set-point shield also what
+    the bank pays to move the set-point.
 
     ## Costs
 
