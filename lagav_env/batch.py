@@ -373,7 +373,10 @@ class SwarmBatch:
             self._warned = True
 
     def _store_levels(self) -> np.ndarray:
-        return store_levels(self.q, self.v, self.store, self.store_cap, self.params.kernel, self._cfg)
+        return store_levels(
+            self.q, self.v, self.store, self.store_cap, self.params.kernel, self._cfg,
+            self._episode.reward_weights["energy"] != 0,
+        )  # fmt: skip
 
     def _update_goals(self) -> None:
         for b in np.flatnonzero(self._moving):

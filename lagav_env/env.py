@@ -373,7 +373,10 @@ class LagavParallelEnv(ParallelEnv):
 
     def _store_levels(self, cfg) -> np.ndarray:
         state = self._state
-        return store_levels(state.q, state.v, state.store, state.store_cap, self.scenario.params.kernel, cfg)
+        return store_levels(
+            state.q, state.v, state.store, state.store_cap, self.scenario.params.kernel, cfg,
+            self.reward_weights["energy"] != 0,
+        )  # fmt: skip
 
     def _stack_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
         """The live episode's action dict as an (N, n) array, every entry checked (see Action Space)."""

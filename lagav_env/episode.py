@@ -209,22 +209,26 @@ def observations(
 
 
 def store_levels(
-    q: np.ndarray, v: np.ndarray, store: np.ndarray, store_cap: np.ndarray, kernel, cfg
+    q: np.ndarray, v: np.ndarray, store: np.ndarray, store_cap: np.ndarray, kernel, cfg, energy: bool
 ) -> np.ndarray:
     """What the ``store`` and ``energy`` rewards charge, shape (2, ..., N): each agent's fill
     ``f_i = T_i / Tbar_i`` of its tank or bank, and its energy ``e_i = (T_i + KE_i / mubar_i) / Tbar_i``,
     its own part of the tank shield's ``W`` (store plus kinetic energy over ``mubar_i``) in units of
-    its capacity ``Tbar_i``. Both are 0 where an agent has no store (capacity 0), and everywhere
-    unless the kernel configuration ``cfg`` runs the tanks or the banked set-point rule. ``q``, ``v``
-    (..., N, n) float64; ``kernel``: the swarm's :attr:`~lagav_env.params.SwarmParams.kernel`."""
+    its capacity ``Tbar_i``; ``e`` only with ``energy`` (its weight non-zero), else 0, as it would be
+    charged. Both are 0 where an agent has no store (capacity 0), and everywhere unless the kernel
+    configuration ``cfg`` runs the tanks or the banked set-point rule. ``q``, ``v`` (..., N, n)
+    float64; ``kernel``: the swarm's :attr:`~lagav_env.params.SwarmParams.kernel`."""
+    levels = np.zeros((2, *np.shape(store)))
     if not (cfg.mode == MODE_TANK or (cfg.mode == MODE_LAW and cfg.banked)):
-        return np.zeros((2, *np.shape(store)))
-    N, n = q.shape[-2:]
-    kinetic = kinetic_energies(
-        kernel.kind, kernel.vp, q.reshape(-1, N, n), v.reshape(-1, N, n), np.empty((q.size // (N * n), N))
-    )
-    energy = store + kinetic.reshape(store.shape) / kernel.mubar
-    return np.stack([store_fill(store, store_cap), store_fill(energy, store_cap)])
+        return levels
+    levels[0] = store_fill(store, store_cap)
+    if energy:
+        N, n = q.shape[-2:]
+        kinetic = kinetic_energies(
+            kernel.kind, kernel.vp, q.reshape(-1, N, n), v.reshape(-1, N, n), np.empty((q.size // (N * n), N))
+        )
+        levels[1] = store_fill(store + kinetic.reshape(store.shape) / kernel.mubar, store_cap)
+    return levels
 
 
 def rewards(
