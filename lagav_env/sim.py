@@ -53,6 +53,7 @@ from lagav_env.control.faults import PERFECT, Sensor, is_perfect, perceived_avoi
 from lagav_env.control.law import (
     avoidance_sum,
     avoidance_sum_listed,
+    avoidance_sum_pairs,
     avoidance_sum_sparse,
     control_law,
     law_from_pairs,
@@ -103,7 +104,7 @@ from lagav_env.state import (
 from lagav_env.vehicles import acceleration, kinetic_energy, mass_times
 
 
-@njit_leaf
+@njit_inline
 def _norm(x):
     s = 0.0
     for k in range(x.shape[0]):
@@ -362,6 +363,10 @@ def advance(
                 threads, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau, u_cbf,
                 qp_status, ag, cfg, dt, counts, window,
             )  # fmt: skip
+        elif mode == MODE_FORCE:  # _step_agents' own arrays would cost more to pass than this mode's step
+            _force_agents(
+                np.int64(0), N, q, v, u_ext, ag.mu, ag.kind, ag.vp, dt, counts, window, w.force, w.acc
+            )
         else:  # bounds typed int64, as the threaded call's: a literal 0 would compile the loop again
             _step_agents(
                 np.int64(0), N, q, v, qo, uo, ua, u, u_ext, store, store_cap, own, goal, goal_vel, tau,
@@ -383,14 +388,18 @@ def advance(
     _note_distances(nearest, close, t, diag, window)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pair_terms(q, cfg, grad_sum, nearest, close, pairs, lonely, step, threads):
     """:func:`lagav_env.control.law.avoidance_sum` without ``far`` at one of :func:`advance`'s steps,
-    the same bits on every path: over the pair list ``pairs`` when it has rows; else, with a
-    ``lonely`` mask (the cell list), at the first step with ``far`` (its exact nearest distances
-    let the later steps skip agents: :func:`_mark_lonely`), at later steps skipping the marked
-    agents; else (all pairs) plainly."""
+    the same bits on every path: a swarm too small for the cell list by the all-pairs loop; over the
+    pair list ``pairs`` when it has rows; else, with a ``lonely`` mask (the cell list), at the first
+    step with ``far`` (its exact nearest distances let the later steps skip agents:
+    :func:`_mark_lonely`), at later steps skipping the marked agents; else plainly. Inlined into
+    :func:`advance`, so that a small swarm's step calls the leaf with no compiled call that counts
+    references in between (at N = 12 that call cost a sixth as much as the loop)."""
     R, h, r = cfg.R, cfg.h, cfg.r
+    if not use_cells(q.shape[0], q.shape[1]):
+        return avoidance_sum_pairs(q, R, h, r, grad_sum, nearest, close, np.bool_(False))
     if pairs[0].shape[0] > 0:
         return avoidance_sum_listed(q, R, h, r, grad_sum, nearest, close, pairs, threads)
     if lonely.shape[0] == 0:
@@ -445,6 +454,9 @@ def _step_agents(
     computed before any agent moved), so any split of the agents gives the same bits."""
     n = q.shape[1]
     mode = cfg.mode
+    if mode == MODE_FORCE:
+        _force_agents(lo, hi, q, v, u_ext, ag.mu, ag.kind, ag.vp, dt, counts, window, w.force, w.acc)
+        return
     law = mode == MODE_LAW
     for i in range(lo, hi):
         speed_sq = 0.0
@@ -457,11 +469,8 @@ def _step_agents(
             escape = _law_force(q, v, qo, uo, ua, u, i, speed_sq, ag, cfg, dt, w)
         elif mode == MODE_TANK or mode == MODE_ADDITIVE:
             s = _shielded_force(q, v, ua, u_ext, store, i, ag, cfg, dt, window, w)
-        elif mode == MODE_CBF:
-            _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w)
         else:
-            for k in range(n):
-                w.force[k] = u_ext[i, k]
+            _cbf_force(u_ext, u_cbf, qp_status, i, ag, window, w)
         ratio = _actuate(
             q, v, ua, i, mode, ag.mu[i], ag.kind[i], ag.vp, dt, counts, window, w.force, w.acc, w.dv, w.policy
         )
@@ -472,6 +481,16 @@ def _step_agents(
                 q, v, qo, ua, store, store_cap, own, goal, goal_vel, tau, i, escape, speed_sq, ratio, ag,
                 cfg, dt, counts, window, w,
             )  # fmt: skip
+
+
+@njit_leaf
+def _force_agents(lo, hi, q, v, u_ext, mu, kind, vp, dt, counts, window, force, acc):
+    """``MODE_FORCE``'s step of agents ``lo <= i < hi``: the external force ``u_ext[i]`` through
+    :func:`_actuate` (``force``, ``acc``: scratch (n,); the mode reads no ``ua``, ``dv``, ``policy``)."""
+    for i in range(lo, hi):
+        for k in range(q.shape[1]):
+            force[k] = u_ext[i, k]
+        _actuate(q, v, u_ext, i, MODE_FORCE, mu[i], kind[i], vp, dt, counts, window, force, acc, acc, force)
 
 
 @njit(cache=True, parallel=True)
